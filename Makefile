@@ -1,0 +1,36 @@
+# kickopt: two commands from a fresh clone — `make solve` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: solve test lint sysdeps firmware bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+solve: $(STAMP)
+	$(VENV)/bin/kickopt simulate --scenario corner --speed 27 --elevation 19 --azimuth 18 --sidespin 8
+
+# Debian packages the firmware tests need (gcc-avr, avr-libc, simavr, ...); no-op when present.
+sysdeps:
+	bash .ci/install-sysdeps.sh
+
+firmware: sysdeps
+	$(MAKE) -C device/firmware
+	$(MAKE) -C device/sim
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+test: $(STAMP) sysdeps firmware lint
+	$(VENV)/bin/python -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_integrators.py
+
+clean:
+	rm -rf $(VENV) build device/firmware/build device/sim/build
