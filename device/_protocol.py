@@ -18,6 +18,7 @@ import binascii
 import hashlib
 import hmac
 import struct
+from collections.abc import Iterator
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -455,29 +456,34 @@ class FrameDecoder:
         Returns:
             A :class:`Packet` for each valid frame and a :class:`ProtocolError` for each bad one.
         """
-        results: list[Packet | ProtocolError] = []
+        return list(self.iter_feed(data))
+
+    def iter_feed(self, data: bytes) -> Iterator[Packet | ProtocolError]:
+        """As :meth:`feed`, lazily: each chunk is checked with :attr:`key` as it is when reached,
+        so a consumer that re-keys after a PAIR has the next chunk checked with the new key."""
         for piece_index, piece in enumerate(bytes(data).split(b"\x00")):
             if piece_index:  # a delimiter preceded this piece: the buffered chunk is complete
-                results.extend(self._finish())
+                result = self._finish()
+                if result is not None:
+                    yield result
             if self._discarding:
                 continue
             self._buf += piece
             if len(self._buf) > self.max_chunk:
                 self._buf.clear()
                 self._discarding = True
-        return results
 
-    def _finish(self) -> list[Packet | ProtocolError]:
+    def _finish(self) -> Packet | ProtocolError | None:
         if self._discarding:
             self._discarding = False
-            return [OversizeError(f"chunk exceeded {self.max_chunk} bytes")]
+            return OversizeError(f"chunk exceeded {self.max_chunk} bytes")
         chunk = bytes(self._buf)
         self._buf.clear()
         if not chunk:
-            return []
+            return None
         try:
-            return [decode_frame(chunk, self.key)]
+            return decode_frame(chunk, self.key)
         except ProtocolError as exc:
-            return [exc]
+            return exc
         except Exception as exc:  # noqa: BLE001 - the decoder's promise is to never raise
-            return [FramingError(f"undecodable chunk: {exc!r}")]
+            return FramingError(f"undecodable chunk: {exc!r}")
