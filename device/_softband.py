@@ -360,8 +360,7 @@ class SerialAdapter:
         self.port = port
 
     def read(self, timeout: float) -> bytes:
-        """Waits up to ``timeout`` s for at least one byte."""
-        self.port.timeout = max(timeout, 0.0)
+        """Waits up to the port's own (short) timeout for at least one byte."""
         return self.port.read(max(1, self.port.in_waiting))
 
     def write(self, data: bytes) -> None:
