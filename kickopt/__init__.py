@@ -1,0 +1,48 @@
+"""kickopt: differentiable set-piece ball flight in JAX.
+
+Simulate kicked footballs and futsal balls with drag and spin, judge them per Law 10, and
+differentiate through the flight.
+"""
+
+from ._flight import Flight as Flight
+from ._flight import default_model as default_model
+from ._flight import flight_from_solution as flight_from_solution
+from ._flight import simulate as simulate
+from ._integrate import RK4 as RK4
+from ._integrate import AbstractIntegrator as AbstractIntegrator
+from ._integrate import Diffrax as Diffrax
+from ._integrate import Events as Events
+from ._integrate import Solution as Solution
+from ._integrate import event_values as event_values
+from ._kick import Kick as Kick
+from ._kick import launch_direction as launch_direction
+from ._kick import launch_state as launch_state
+from ._models import AbstractDragLaw as AbstractDragLaw
+from ._models import AbstractLiftLaw as AbstractLiftLaw
+from ._models import AbstractModel as AbstractModel
+from ._models import Aero as Aero
+from ._models import ConstantDrag as ConstantDrag
+from ._models import ConstantLift as ConstantLift
+from ._models import GoffCarreDrag as GoffCarreDrag
+from ._models import SaturatingLift as SaturatingLift
+from ._models import SeedCorner as SeedCorner
+from ._models import Vacuum as Vacuum
+from ._outcome import Outcome as Outcome
+from ._outcome import opening_margin as opening_margin
+from ._presets import FOOTBALL as FOOTBALL
+from ._presets import FUTSAL as FUTSAL
+from ._presets import Ball as Ball
+from ._presets import Goal as Goal
+from ._presets import Preset as Preset
+from ._presets import get_preset as get_preset
+from ._presets import isa_air_density as isa_air_density
+from ._scenario import Scenario as Scenario
+from ._scenario import Wall as Wall
+from ._scenario import corner as corner
+from ._scenario import free_kick as free_kick
+from ._scenario import futsal_penalty as futsal_penalty
+from ._scenario import futsal_second_penalty as futsal_second_penalty
+from ._scenario import penalty as penalty
+from ._scenario import spot as spot
+
+__version__ = "0.1.0"

@@ -1,0 +1,333 @@
+"""Integrators: fixed-step RK4 in ``lax.scan`` and diffrax with ``diffrax.Event``.
+
+Both return a :class:`Solution`: the first rising crossing of each plane, the apex, the first
+ground contact (which ends the flight) or the state at ``t_max``, and optional samples. Both
+are differentiable with respect to the initial state and every model parameter.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from typing import ClassVar, NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Bool, Float
+
+from ._models import AbstractModel
+
+
+class Events(NamedTuple):
+    """What the integrators look for besides the ground.
+
+    Attributes:
+        planes: one row ``(nx, ny, nz, c)`` per plane; its event is the first time
+            ``n · position - c`` rises through zero (e.g. the goal plane ``(0, 1, 0, 0)``).
+        ground_z_m: height of the ball centre at ground contact (the ball radius), m.
+    """
+
+    planes: Float[Array, "P 4"]
+    ground_z_m: Float[Array, ""]
+
+
+class Solution(NamedTuple):
+    """Events of one flight; shapes gain a leading batch axis under ``vmap``.
+
+    Attributes:
+        plane_crossed: whether each plane was crossed before the flight ended.
+        plane_t_s: crossing time of each plane (NaN where not crossed), s.
+        plane_state: state at each crossing (NaN where not crossed).
+        apex_t_s: time of the highest point (0 if the ball never rises), s.
+        apex_state: state at the apex.
+        landed: whether the ball touched the ground before ``t_max``.
+        end_t_s: time the flight ended (landing, else ``t_max``), s.
+        end_state: state at the end.
+        sample_t_s: sample times (NaN after the end), s; empty unless samples were asked for.
+        samples: states at the sample times.
+    """
+
+    plane_crossed: Bool[Array, " P"]
+    plane_t_s: Float[Array, " P"]
+    plane_state: Float[Array, "P 9"]
+    apex_t_s: Float[Array, ""]
+    apex_state: Float[Array, 9]
+    landed: Bool[Array, ""]
+    end_t_s: Float[Array, ""]
+    end_state: Float[Array, 9]
+    sample_t_s: Float[Array, " N"]
+    samples: Float[Array, "N 9"]
+
+
+def event_values(state: Float[Array, 9], events: Events) -> Float[Array, " E"]:
+    """Event functions, each rising through zero at its event: planes, apex, ground.
+
+    Arguments:
+        state: position, velocity, spin.
+        events: the planes and the ground height.
+
+    Returns:
+        ``[n_i · p - c_i for each plane, -v_z, ground_z - z]``.
+    """
+    position, velocity = state[:3], state[3:6]
+    planes = events.planes.astype(state.dtype)
+    plane_values = planes[:, :3] @ position - planes[:, 3]
+    return jnp.concatenate(
+        [plane_values, jnp.stack([-velocity[2], events.ground_z_m - position[2]])]
+    )
+
+
+def _hermite(s, h, y0, f0, y1, f1):
+    # Cubic Hermite interpolant of the state on a step, using the vector field at both ends:
+    # fourth-order accurate, like the RK4 step itself.
+    s2, s3 = s * s, s * s * s
+    return (
+        (2 * s3 - 3 * s2 + 1) * y0
+        + (s3 - 2 * s2 + s) * h * f0
+        + (-2 * s3 + 3 * s2) * y1
+        + (s3 - s2) * h * f1
+    )
+
+
+class AbstractIntegrator(eqx.Module):
+    """Integrates a model from a launch state to the ground or ``t_max``."""
+
+    t_max_s: eqx.AbstractVar[float]
+
+    @abc.abstractmethod
+    def solve(
+        self,
+        model: AbstractModel,
+        y0: Float[Array, 9],
+        events: Events,
+        save_samples: bool = False,
+    ) -> Solution:
+        """Integrate one flight.
+
+        Arguments:
+            model: the ball-flight model.
+            y0: launch state.
+            events: planes to detect and the ground height.
+            save_samples: also return states on a time grid (for plots).
+
+        Returns:
+            The flight's :class:`Solution`.
+        """
+
+    name: ClassVar[str] = "abstract"
+
+
+def _split(event_t, event_state, num_planes, y0, end_t_s, end_state, landed, sample_t, samples):
+    """Assemble a Solution from per-event times and states (planes, apex, ground)."""
+    crossed = jnp.isfinite(event_t[:num_planes]) & (event_t[:num_planes] <= end_t_s)
+    nan = jnp.nan
+    apex_found = jnp.isfinite(event_t[num_planes])
+    return Solution(
+        plane_crossed=crossed,
+        plane_t_s=jnp.where(crossed, event_t[:num_planes], nan),
+        plane_state=jnp.where(crossed[:, None], event_state[:num_planes], nan),
+        apex_t_s=jnp.where(apex_found, event_t[num_planes], 0.0),
+        apex_state=jnp.where(apex_found, event_state[num_planes], y0),
+        landed=landed,
+        end_t_s=end_t_s,
+        end_state=end_state,
+        sample_t_s=sample_t,
+        samples=samples,
+    )
+
+
+class RK4(AbstractIntegrator):
+    """Classical fixed-step fourth-order Runge-Kutta in ``lax.scan``.
+
+    Events are bracketed during the scan and located afterwards by Newton iteration on the
+    step's cubic Hermite interpolant, so the crossing keeps the method's fourth order.
+
+    Attributes:
+        step_s: the step, s.
+        t_max_s: the longest flight, s.
+        newton_iterations: Newton iterations per event root.
+    """
+
+    step_s: float = eqx.field(static=True, default=0.002)
+    t_max_s: float = eqx.field(static=True, default=5.0)
+    newton_iterations: int = eqx.field(static=True, default=6)
+
+    name: ClassVar[str] = "rk4"
+
+    @property
+    def num_steps(self) -> int:
+        """Steps per flight: ceil(t_max / step)."""
+        return math.ceil(self.t_max_s / self.step_s - 1e-9)
+
+    def solve(self, model, y0, events, save_samples=False):
+        h = jnp.asarray(self.step_s, y0.dtype)
+        field = lambda y: model.vector_field(0.0, y)  # noqa: E731 (all models are autonomous)
+        num_events = events.planes.shape[0] + 2
+        zeros_e9 = jnp.zeros((num_events, 9), y0.dtype)
+
+        def step(carry, index):
+            y, f, done, found, brackets = carry
+            k2 = field(y + 0.5 * h * f)
+            k3 = field(y + 0.5 * h * k2)
+            k4 = field(y + h * k3)
+            y1 = y + (h / 6.0) * (f + 2.0 * k2 + 2.0 * k3 + k4)
+            f1 = field(y1)
+            g0, g1 = event_values(y, events), event_values(y1, events)
+            crossing = (g0 <= 0.0) & (g1 > 0.0) & ~found & ~done
+            t0 = index * h
+            new = (jnp.full(num_events, t0), y, f, y1, f1)
+            brackets = jax.tree.map(
+                lambda old, cur: jnp.where(
+                    crossing.reshape((-1,) + (1,) * (old.ndim - 1)), cur, old
+                ),
+                brackets,
+                new,
+            )
+            found = found | crossing
+            landed_now = crossing[-1]
+            y_next = jnp.where(done, y, y1)
+            f_next = jnp.where(done, f, f1)
+            done_next = done | landed_now
+            out = (jnp.where(done, jnp.nan, t0 + h), y_next) if save_samples else None
+            return (y_next, f_next, done_next, found, brackets), out
+
+        init_brackets = (jnp.zeros(num_events, y0.dtype), zeros_e9, zeros_e9, zeros_e9, zeros_e9)
+        init = (y0, field(y0), jnp.array(False), jnp.zeros(num_events, bool), init_brackets)
+        (y_last, _, landed, found, brackets), out = jax.lax.scan(
+            step, init, jnp.arange(self.num_steps, dtype=y0.dtype)
+        )
+
+        def locate(bracket, k):
+            t0, b0, c0, b1, c1 = bracket
+
+            def g(s):
+                return event_values(_hermite(s, h, b0, c0, b1, c1), events)[k]
+
+            g_start, g_end = g(jnp.zeros((), y0.dtype)), g(jnp.ones((), y0.dtype))
+            s = jnp.clip(g_start / (g_start - g_end + 1e-300), 0.0, 1.0)
+            for _ in range(self.newton_iterations):
+                value, slope = jax.jvp(g, (s,), (jnp.ones_like(s),))
+                s = jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
+            return t0 + s * h, _hermite(s, h, b0, c0, b1, c1)
+
+        event_t, event_state = jax.vmap(locate)(brackets, jnp.arange(num_events))
+        event_t = jnp.where(found, event_t, jnp.nan)
+        end_t = jnp.where(landed, event_t[-1], self.num_steps * h)
+        end_state = jnp.where(landed, event_state[-1], y_last)
+        if save_samples:
+            sample_t, samples = out
+        else:
+            sample_t, samples = jnp.zeros((0,), y0.dtype), jnp.zeros((0, 9), y0.dtype)
+        return _split(
+            event_t, event_state, num_events - 2, y0, end_t, end_state, landed, sample_t, samples
+        )
+
+
+class Diffrax(AbstractIntegrator):
+    """An adaptive diffrax solver (Tsit5 + PID controller by default) with ``diffrax.Event``.
+
+    The flight is solved in stages inside one ``lax.scan``: each stage runs until the first
+    event not yet seen (a plane, the apex or the ground, located by Newton root-finding on the
+    dense output), so every event is found exactly and the ground ends the flight. For
+    ``jax.jacfwd`` pass ``adjoint=diffrax.ForwardMode()``.
+
+    Attributes:
+        solver: the diffrax solver.
+        rtol, atol: the PID controller's tolerances.
+        t_max_s: the longest flight, s.
+        max_steps: step budget per stage.
+        sample_step_s: spacing of the optional samples, s.
+        adjoint: how to differentiate the solve.
+    """
+
+    solver: diffrax.AbstractSolver = diffrax.Tsit5()
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-8)
+    t_max_s: float = eqx.field(static=True, default=5.0)
+    max_steps: int = eqx.field(static=True, default=4096)
+    sample_step_s: float = eqx.field(static=True, default=0.005)
+    adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
+
+    name: ClassVar[str] = "diffrax"
+
+    def solve(self, model, y0, events, save_samples=False):
+        num_events = events.planes.shape[0] + 2
+        term = diffrax.ODETerm(lambda t, y, args: model.vector_field(t, y))
+        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol)
+        t_max = jnp.asarray(self.t_max_s, y0.dtype)
+
+        def cond(t, y, args, **kwargs):
+            # One condition for all events not yet seen: every one is <= 0 at the stage's
+            # start, so their maximum rises through zero at the earliest of them. (Separate
+            # conditions would be resolved in list order, not time order, when two fall in
+            # one step.) Events already seen are masked to a constant below zero.
+            return jnp.max(jnp.where(args, -1.0, event_values(y, events)))
+
+        event = diffrax.Event(
+            cond, root_finder=optx.Newton(rtol=1e-12, atol=1e-12), direction=True
+        )
+        if save_samples:
+            grid = jnp.arange(
+                math.floor(self.t_max_s / self.sample_step_s) + 1, dtype=y0.dtype
+            ) * jnp.asarray(self.sample_step_s, y0.dtype)
+        else:
+            grid = jnp.zeros((0,), y0.dtype)
+
+        def stage(carry, _):
+            t, y, fired, event_t, event_state, done, sample_t, samples = carry
+            t1 = jnp.where(done, t, t_max)
+            saveat = diffrax.SaveAt(ts=jnp.clip(grid, t, t1), t1=True)
+            sol = diffrax.diffeqsolve(
+                term,
+                self.solver,
+                t0=t,
+                t1=t1,
+                dt0=None,
+                y0=y,
+                args=fired,
+                saveat=saveat,
+                stepsize_controller=controller,
+                event=event,
+                max_steps=self.max_steps,
+                adjoint=self.adjoint,
+                throw=False,
+            )
+            t_end, y_end = sol.ts[-1], sol.ys[-1]
+            # The event(s) that ended the stage are those now at zero (to round-off).
+            at_zero = ~fired & (event_values(y_end, events) >= -1e-9)
+            mask = at_zero & sol.event_mask & ~done
+            event_t = jnp.where(mask, t_end, event_t)
+            event_state = jnp.where(mask[:, None], y_end, event_state)
+            if save_samples:
+                in_stage = (grid >= t) & (grid <= t_end) & ~done
+                sample_t = jnp.where(in_stage, grid, sample_t)
+                samples = jnp.where(in_stage[:, None], sol.ys[:-1], samples)
+            y_next = jnp.where(done, y, y_end)
+            t_next = jnp.where(done, t, t_end)
+            done_next = done | mask[-1] | ~jnp.any(mask)
+            carry = (t_next, y_next, fired | mask, event_t, event_state, done_next, sample_t,
+                     samples)
+            return carry, None
+
+        init = (
+            jnp.zeros((), y0.dtype),
+            y0,
+            jnp.zeros(num_events, bool),
+            jnp.full(num_events, jnp.nan, y0.dtype),
+            jnp.zeros((num_events, 9), y0.dtype),
+            jnp.array(False),
+            jnp.full(grid.shape, jnp.nan, y0.dtype),
+            jnp.full(grid.shape + (9,), jnp.nan, y0.dtype),
+        )
+        (t_end, y_end, fired, event_t, event_state, _, sample_t, samples), _ = jax.lax.scan(
+            stage, init, None, length=num_events
+        )
+        return _split(
+            event_t, event_state, num_events - 2, y0, t_end, y_end, fired[-1], sample_t, samples
+        )
+
+
+INTEGRATORS = ("rk4", "diffrax")

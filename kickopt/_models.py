@@ -1,0 +1,248 @@
+"""Ball-flight models: pure vector fields of the state (position, velocity, spin vector).
+
+Every model is an ``equinox.Module`` whose numeric fields are JAX arrays, so that new values
+do not recompile a jitted caller, and whose ``vector_field`` is jittable, differentiable and
+vmappable.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._presets import AIR_DENSITY_KGPM3, FOOTBALL, GRAVITY_MPS2, Ball
+
+
+def _safe_norm(v: Float[Array, 3], eps: float) -> Float[Array, ""]:
+    # The plain norm has a NaN gradient at zero (zero spin is common); eps keeps it finite.
+    return jnp.sqrt(jnp.sum(v * v) + eps * eps)
+
+
+class AbstractModel(eqx.Module):
+    """A ball-flight model: d(state)/dt for state ``[position(3), velocity(3), spin(3)]``."""
+
+    @abc.abstractmethod
+    def vector_field(self, t: Float[Array, ""], state: Float[Array, 9]) -> Float[Array, 9]:
+        """Time derivative of the state.
+
+        Arguments:
+            t: time since launch, s.
+            state: position (m), velocity (m/s), spin vector (rad/s).
+
+        Returns:
+            d(state)/dt.
+        """
+
+    name: ClassVar[str] = "abstract"
+
+
+class Vacuum(AbstractModel):
+    """Gravity only; has closed forms (used for testing and for seed 001).
+
+    Attributes:
+        gravity_mps2: gravitational acceleration, m/s^2.
+    """
+
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=GRAVITY_MPS2)
+
+    name: ClassVar[str] = "vacuum"
+
+    def vector_field(self, t, state):
+        velocity = state[3:6]
+        accel = jnp.zeros(3, velocity.dtype).at[2].set(-self.gravity_mps2)
+        return jnp.concatenate([velocity, accel, jnp.zeros(3, velocity.dtype)])
+
+
+# Seed 000 (Aprinaldi & Rosha, UNPjoMath 2(3) 2019, pp. 80-85): K = rho A / (2 m) as printed.
+SEED_CORNER_K_FACTOR = 0.20281904
+# The paper's K with rho = 1.2 kg/m^3 and m = 0.45 kg implies this radius (its diameter, 2 × 0.11).
+SEED_CORNER_IMPLIED_RADIUS_M = math.sqrt(SEED_CORNER_K_FACTOR * 2 * 0.45 / (1.2 * math.pi))
+
+
+class SeedCorner(AbstractModel):
+    """Seed 000's banana-kick model, exactly as written.
+
+    ``a = -K_d |v| v + K_l |v| (v × σ) - g ẑ`` with a fixed unit spin axis
+    ``σ = cos γ x̂ - sin γ ẑ`` (the paper's Fig. 4), ``K = 0.20281904 C``. The kick's spin
+    parameters are ignored: the paper's spin is this fixed axis and ``C_l``.
+
+    Attributes:
+        drag_coefficient: the paper's C_d = 0.2.
+        lift_coefficient: the paper's C_l = 0.05.
+        gamma_rad: the paper's γ = 83°.
+        gravity_mps2: the paper's g = 9.8.
+    """
+
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.2)
+    lift_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.05)
+    gamma_rad: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=math.radians(83.0))
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=9.8)
+
+    name: ClassVar[str] = "seed-corner"
+
+    @property
+    def spin_axis(self) -> Float[Array, 3]:
+        """The fixed unit spin axis σ."""
+        return jnp.stack(
+            [jnp.cos(self.gamma_rad), jnp.zeros_like(self.gamma_rad), -jnp.sin(self.gamma_rad)]
+        )
+
+    def vector_field(self, t, state):
+        velocity = state[3:6]
+        speed = _safe_norm(velocity, 1e-12)
+        k_d = SEED_CORNER_K_FACTOR * self.drag_coefficient
+        k_l = SEED_CORNER_K_FACTOR * self.lift_coefficient
+        accel = (
+            -k_d * speed * velocity
+            + k_l * speed * jnp.cross(velocity, self.spin_axis.astype(velocity.dtype))
+            - jnp.zeros(3, velocity.dtype).at[2].set(self.gravity_mps2)
+        )
+        return jnp.concatenate([velocity, accel, jnp.zeros(3, velocity.dtype)])
+
+
+class AbstractDragLaw(eqx.Module):
+    """Drag coefficient C_D as a function of air speed (m/s) and spin ratio S = r|ω⊥|/v."""
+
+    @abc.abstractmethod
+    def __call__(self, speed_mps: Float[Array, ""], spin_ratio: Float[Array, ""]):
+        """Returns C_D (dimensionless)."""
+
+
+class GoffCarreDrag(AbstractDragLaw):
+    """Goff & Carré (2010), Am. J. Phys. 78, 1223 ("Soccer ball lift coefficients via trajectory
+    analysis"), with their drag fits: eq. 3 for a non-spinning ball,
+    ``C_D = 0.155 + 0.346 / (1 + exp((v - 12.19) / 1.309))``, and eq. 4 for a spinning ball
+    above the drag crisis (S > 0.05, v > 12.19 m/s), ``C_D = 0.4127 S^0.3056``.
+
+    The paper switches between the two at S = 0.05 and v = 12.19 m/s; here the switch is a
+    product of two logistic steps of widths ``spin_ratio_width`` and ``speed_width_mps`` so
+    that C_D and its gradients exist everywhere (DESIGN.md: no hard switch).
+    """
+
+    spin_ratio_width: float = eqx.field(static=True, default=0.01)
+    speed_width_mps: float = eqx.field(static=True, default=0.5)
+
+    def __call__(self, speed_mps, spin_ratio):
+        no_spin = 0.155 + 0.346 / (1.0 + jnp.exp((speed_mps - 12.19) / 1.309))
+        # Below S = 1e-3 the spinning branch is weighted by < 1e-2 and its S^0.3 slope is
+        # unbounded, so clamp it there.
+        spinning = 0.4127 * jnp.maximum(spin_ratio, 1e-3) ** 0.3056
+        weight = jax.nn.sigmoid((spin_ratio - 0.05) / self.spin_ratio_width) * jax.nn.sigmoid(
+            (speed_mps - 12.19) / self.speed_width_mps
+        )
+        return no_spin + weight * (spinning - no_spin)
+
+
+class ConstantDrag(AbstractDragLaw):
+    """A constant drag coefficient (e.g. Goff & Carré 2009's C_D = 0.2 comparison)."""
+
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.2)
+
+    def __call__(self, speed_mps, spin_ratio):
+        return self.drag_coefficient + jnp.zeros_like(speed_mps)
+
+
+class AbstractLiftLaw(eqx.Module):
+    """Lift (Magnus) coefficient C_L as a function of the spin ratio S = r|ω⊥|/v."""
+
+    @abc.abstractmethod
+    def __call__(self, spin_ratio: Float[Array, ""]):
+        """Returns C_L (dimensionless)."""
+
+
+class SaturatingLift(AbstractLiftLaw):
+    """``C_L = c_max S / (s_half + S)``: a saturating fit to the soccer-ball lift data of
+    Asai, Seo, Kobayashi & Sakashita (2007), Sports Eng. 10, 101, and Goff & Carré (2010),
+    with the coefficients of DESIGN.md (c_max = 0.375, s_half = 0.102). At S = 0.2 it gives
+    0.25, inside the 0.23-0.29 that Bray & Kerwin (2003), J. Sports Sci. 21, 75, measured on
+    real free kicks.
+    """
+
+    c_max: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.375)
+    s_half: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.102)
+
+    def __call__(self, spin_ratio):
+        return self.c_max * spin_ratio / (self.s_half + spin_ratio)
+
+
+class ConstantLift(AbstractLiftLaw):
+    """A constant lift coefficient, applied whenever the ball spins."""
+
+    lift_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.25)
+
+    def __call__(self, spin_ratio):
+        # Smoothly zero at S = 0, so that a non-spinning ball has no Magnus force.
+        return self.lift_coefficient * jnp.tanh(spin_ratio / 1e-3)
+
+
+# Tsukada & Sakurai (2008), "Spin decay of a soccer ball", measured 8 rev/s falling to
+# 6.8-7.6 rev/s over 18 m at 25 m/s (0.72 s): exp(-0.72 / tau) = 0.85-0.95 gives tau of
+# 4.4-14 s; DESIGN.md takes tau = 8 s as the default.
+SPIN_DECAY_TIME_S = 8.0
+
+
+class Aero(AbstractModel):
+    """Realistic flight: gravity, quadratic drag, Magnus lift, spin decay and wind.
+
+    ``a = -g ẑ - (ρA/2m) C_D |v_rel| v_rel + (ρA/2m) C_L |v_rel| (ω̂⊥ × v_rel)``,
+    ``v_rel = v - wind``, ``dω/dt = -ω / τ``, ``S = r |ω⊥| / |v_rel|`` where ω⊥ is the spin
+    component perpendicular to ``v_rel`` (rifle spin gives no Magnus force).
+
+    Attributes:
+        radius_m, mass_kg: the ball.
+        air_density_kgpm3: air density (see ``isa_air_density``).
+        gravity_mps2: gravitational acceleration.
+        wind_mps: wind velocity in the pitch frame, m/s (3,).
+        spin_decay_s: spin e-folding time τ, s.
+        drag: the drag law.
+        lift: the lift law.
+    """
+
+    radius_m: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=FOOTBALL.ball.radius_m)
+    mass_kg: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=FOOTBALL.ball.mass_kg)
+    air_density_kgpm3: Float[Array, ""] = eqx.field(
+        converter=jnp.asarray, default=AIR_DENSITY_KGPM3
+    )
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=GRAVITY_MPS2)
+    wind_mps: Float[Array, 3] = eqx.field(
+        converter=jnp.asarray, default=(0.0, 0.0, 0.0)
+    )
+    spin_decay_s: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=SPIN_DECAY_TIME_S)
+    drag: AbstractDragLaw = GoffCarreDrag()
+    lift: AbstractLiftLaw = SaturatingLift()
+
+    name: ClassVar[str] = "aero"
+
+    @classmethod
+    def for_ball(cls, ball: Ball, **kwargs) -> Aero:
+        """The model for a given ball (e.g. ``FUTSAL.ball``); other fields as keywords."""
+        return cls(radius_m=ball.radius_m, mass_kg=ball.mass_kg, **kwargs)
+
+    @property
+    def drag_factor_per_m(self) -> Float[Array, ""]:
+        """ρA/(2m) in 1/m (0.0530 for the football at 1.20 kg/m^3)."""
+        return self.air_density_kgpm3 * jnp.pi * self.radius_m**2 / (2.0 * self.mass_kg)
+
+    def vector_field(self, t, state):
+        velocity, spin = state[3:6], state[6:9]
+        dtype = velocity.dtype
+        v_rel = velocity - self.wind_mps.astype(dtype)
+        speed = _safe_norm(v_rel, 1e-9)
+        v_hat = v_rel / speed
+        spin_perp = spin - jnp.dot(spin, v_hat) * v_hat
+        spin_perp_norm = _safe_norm(spin_perp, 1e-9)
+        spin_ratio = self.radius_m * spin_perp_norm / speed
+        k = self.drag_factor_per_m
+        drag = -k * self.drag(speed, spin_ratio) * speed * v_rel
+        magnus = k * self.lift(spin_ratio) * speed * jnp.cross(spin_perp / spin_perp_norm, v_rel)
+        gravity = jnp.zeros(3, dtype).at[2].set(-self.gravity_mps2)
+        return jnp.concatenate([velocity, drag + magnus + gravity, -spin / self.spin_decay_s])
+
+
+MODELS = ("aero", "seed-corner", "vacuum")

@@ -1,0 +1,149 @@
+"""Law 10 judgement of a flight: outcome class, signed margin, woodwork and wall checks."""
+
+from __future__ import annotations
+
+import enum
+
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from ._scenario import Scenario, Wall
+
+
+class Outcome(enum.IntEnum):
+    """How a kick ends (DESIGN.md, Law 10)."""
+
+    GOAL = 0  # whole ball over the whole line, between the posts and under the bar
+    WOODWORK = 1  # the ball meets a post or the bar while crossing the line
+    WIDE = 2  # behind the goal line outside the posts (side netting included)
+    OVER = 3  # over the bar
+    SHORT = 4  # lands (or t_max passes) before reaching the goal line
+    BLOCKED = 5  # hits the wall
+
+    @property
+    def label(self) -> str:
+        """Lower-case name for output."""
+        return self.name.lower()
+
+
+def opening_margin(
+    x_m: Float[Array, ""], z_m: Float[Array, ""], scenario: Scenario
+) -> Float[Array, ""]:
+    """Signed distance of a goal-plane point inside the clean-entry opening.
+
+    The opening is ``|x| <= W/2 - r, z <= H - r`` (open below: a ball on the ground scores).
+
+    Arguments:
+        x_m, z_m: ball-centre crossing point, m.
+        scenario: the goal and ball.
+
+    Returns:
+        Distance to the opening's edge, positive inside, negative outside, m. Continuous
+        everywhere and smooth except where two edges are equally near.
+    """
+    r = scenario.ball_radius_m
+    dx = jnp.abs(x_m) - (0.5 * scenario.goal_width_m - r)
+    dz = z_m - (scenario.goal_height_m - r)
+    inside = jnp.minimum(-dx, -dz)
+    outside = -jnp.sqrt(jnp.maximum(dx, 0.0) ** 2 + jnp.maximum(dz, 0.0) ** 2 + 1e-30)
+    return jnp.where((dx <= 0.0) & (dz <= 0.0), inside, outside)
+
+
+def _box_distance(points, lo, hi):
+    gap = jnp.maximum(jnp.maximum(lo - points, points - hi), 0.0)
+    return jnp.sqrt(jnp.sum(gap * gap, axis=-1))
+
+
+def woodwork_distance(
+    position_m: Float[Array, 3], velocity_mps: Float[Array, 3], scenario: Scenario
+) -> Float[Array, ""]:
+    """Least distance from the ball centre to the posts and bar while crossing the line.
+
+    The path through the slab ``-w_line - r <= y <= r`` is taken straight along the crossing
+    velocity (over those ~0.35 m the Magnus bend is under a millimetre). Posts and bar are
+    boxes ``w_line`` thick behind the inner faces ``x = ±W/2`` and the underside ``z = H``.
+    Distance to a convex box is convex along a line, so a fine sampling finds the minimum.
+
+    Arguments:
+        position_m: ball centre where it crosses ``y = 0``.
+        velocity_mps: its velocity there.
+        scenario: the goal and ball.
+
+    Returns:
+        The least distance, m; the ball touches the woodwork where it is below the radius.
+    """
+    r, d = scenario.ball_radius_m, scenario.line_width_m
+    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
+    ys = jnp.linspace(-d - r, r, 97)
+    points = position_m + (ys / velocity_mps[1])[:, None] * velocity_mps
+    zero = jnp.zeros_like(half)
+    boxes_lo = jnp.stack(
+        [
+            jnp.stack([half, -d, zero]),
+            jnp.stack([-half - d, -d, zero]),
+            jnp.stack([-half - d, -d, height]),
+        ]
+    )
+    boxes_hi = jnp.stack(
+        [
+            jnp.stack([half + d, zero, height + d]),
+            jnp.stack([-half, zero, height + d]),
+            jnp.stack([half + d, zero, height + d]),
+        ]
+    )
+    dist = _box_distance(points[:, None, :], boxes_lo[None], boxes_hi[None])
+    return jnp.min(dist)
+
+
+def wall_clearance(position_m: Float[Array, 3], wall: Wall, radius_m) -> Float[Array, ""]:
+    """Gap between the ball's surface and the wall where the ball centre crosses its plane.
+
+    Arguments:
+        position_m: ball centre on the wall's plane, m.
+        wall: the wall.
+        radius_m: ball radius, m.
+
+    Returns:
+        Signed gap, m: negative when the ball hits the wall.
+    """
+    tangent = jnp.stack([-wall.normal[1], wall.normal[0]])
+    u = jnp.dot(position_m[:2] - wall.centre_m, tangent)
+    du = jnp.abs(u) - wall.half_width_m
+    dz = jnp.abs(position_m[2] - 0.5 * wall.height_m) - 0.5 * wall.height_m
+    outside = jnp.sqrt(jnp.maximum(du, 0.0) ** 2 + jnp.maximum(dz, 0.0) ** 2 + 1e-30)
+    inside = jnp.maximum(du, dz)
+    return jnp.where((du <= 0.0) & (dz <= 0.0), inside, outside) - radius_m
+
+
+def classify(
+    crossed: Bool[Array, ""],
+    position_m: Float[Array, 3],
+    velocity_mps: Float[Array, 3],
+    wall_gap_m: Float[Array, ""],
+    scenario: Scenario,
+) -> Int[Array, ""]:
+    """The :class:`Outcome` code of a flight.
+
+    Arguments:
+        crossed: whether the ball centre crossed the goal plane ``y = 0`` before landing.
+        position_m, velocity_mps: ball centre and velocity at that crossing.
+        wall_gap_m: :func:`wall_clearance` (``+inf`` without a wall or wall crossing).
+        scenario: the goal and ball.
+
+    Returns:
+        Integer outcome code.
+    """
+    r = scenario.ball_radius_m
+    # Law 10: the whole ball must pass the whole line, i.e. the centre reaches y = r.
+    behind = position_m + (r / velocity_mps[1]) * velocity_mps
+    clean = (jnp.abs(behind[0]) <= 0.5 * scenario.goal_width_m - r) & (
+        behind[2] <= scenario.goal_height_m - r
+    )
+    touches = woodwork_distance(position_m, velocity_mps, scenario) < r
+    outside_posts = jnp.abs(position_m[0]) > 0.5 * scenario.goal_width_m
+    code = jnp.select(
+        [wall_gap_m < 0.0, ~crossed, touches, clean, outside_posts],
+        [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
+        Outcome.OVER,
+    )
+    return code

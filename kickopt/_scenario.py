@@ -1,0 +1,199 @@
+"""Set-piece scenarios in the pitch frame: where the ball is, the goal, and the wall if any."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._presets import FOOTBALL, FUTSAL, Preset, get_preset
+
+# Law 13 (and Law 17 for corners): opponents stand at least 9.15 m (10 yd) from the ball.
+WALL_DISTANCE_M = 9.15
+# Width one player takes in a wall (shoulders plus gap); a modelling choice, not a law.
+WALL_PLAYER_WIDTH_M = 0.5
+# A standing wall of professional players (average height about 1.83 m); jumping walls
+# reach 2.2 m or more: set the height explicitly for those.
+WALL_HEIGHT_M = 1.85
+
+SCENARIOS = ("corner", "free-kick", "penalty", "futsal-penalty", "futsal-second-penalty")
+
+
+class Wall(eqx.Module):
+    """A defensive wall: a vertical rectangle across the line ball -> goal centre.
+
+    Attributes:
+        centre_m: centre of its foot on the ground (x, y), m.
+        normal: unit horizontal vector from the ball towards the goal centre.
+        half_width_m: half its width, m.
+        height_m: its height, m.
+    """
+
+    centre_m: Float[Array, 2] = eqx.field(converter=jnp.asarray)
+    normal: Float[Array, 2] = eqx.field(converter=jnp.asarray)
+    half_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    height_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+
+
+class Scenario(eqx.Module):
+    """Where and what is kicked, at which goal.
+
+    Attributes:
+        name: scenario name (for output).
+        preset: the sport (ball and goal).
+        ball_position_m: ball centre at launch in the pitch frame, m.
+        goal_width_m, goal_height_m, line_width_m: the goal frame, m.
+        ball_radius_m: ball radius (ground contact, Law 10 checks), m.
+        wall: the defensive wall, or None.
+    """
+
+    name: str = eqx.field(static=True)
+    preset: str = eqx.field(static=True)
+    ball_position_m: Float[Array, 3] = eqx.field(converter=jnp.asarray)
+    goal_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    goal_height_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    line_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    ball_radius_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    wall: Wall | None = None
+
+    @property
+    def planes(self) -> Float[Array, "P 4"]:
+        """Event planes: the goal plane y = 0, then the wall's plane if there is one."""
+        rows = [jnp.array([0.0, 1.0, 0.0, 0.0])]
+        if self.wall is not None:
+            n = self.wall.normal
+            offset = jnp.dot(n, self.wall.centre_m)
+            rows.append(jnp.stack([n[0], n[1], jnp.zeros_like(n[0]), offset]))
+        return jnp.stack(rows)
+
+
+def _position(preset: Preset, position_m) -> list[float]:
+    x, y, *rest = (float(v) for v in position_m)
+    z = rest[0] if rest else preset.ball.radius_m
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise ValueError(f"ball position {position_m} is not finite")
+    if y >= 0.0:
+        raise ValueError(f"ball position y = {y} m must be on the pitch (y < 0)")
+    if z < preset.ball.radius_m - 1e-12:
+        raise ValueError(
+            f"ball centre height z = {z} m is below the ball radius {preset.ball.radius_m} m"
+        )
+    return [x, y, z]
+
+
+def spot(preset: Preset | str, position_m, name: str = "spot", wall: Wall | None = None):
+    """A kick from any spot.
+
+    Arguments:
+        preset: the sport or its name.
+        position_m: ball centre (x, y[, z]) in the pitch frame, m; z defaults to the radius.
+        name: scenario name.
+        wall: optional wall.
+
+    Returns:
+        The scenario.
+    """
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    return Scenario(
+        name=name,
+        preset=preset.name,
+        ball_position_m=jnp.asarray(_position(preset, position_m)),
+        goal_width_m=preset.goal.width_m,
+        goal_height_m=preset.goal.height_m,
+        line_width_m=preset.goal.line_width_m,
+        ball_radius_m=preset.ball.radius_m,
+        wall=wall,
+    )
+
+
+def corner(
+    preset: Preset | str = FOOTBALL,
+    side: str = "left",
+    pitch_width_m: float | None = None,
+    offset_m: float = 0.5,
+) -> Scenario:
+    """A corner kick: the ball inside the 1 m arc at the corner flag (±pitch_width/2, 0).
+
+    Arguments:
+        preset: the sport.
+        side: ``"left"`` (x < 0) or ``"right"`` corner, seen from the pitch facing the goal.
+        pitch_width_m: pitch width (default: the preset's, 68 m for football).
+        offset_m: distance of the ball centre from the flag along the arc's bisector, m.
+
+    Returns:
+        The scenario.
+    """
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    if side not in ("left", "right"):
+        raise ValueError(f"corner side {side!r}: valid sides are left, right")
+    width = preset.pitch_width_m if pitch_width_m is None else float(pitch_width_m)
+    if not (math.isfinite(width) and preset.goal.width_m + 2.0 < width <= 120.0):
+        raise ValueError(
+            f"pitch width {width} m outside {preset.goal.width_m + 2.0:g} to 120 m"
+        )
+    if not 0.0 < offset_m < 1.0:
+        raise ValueError(f"corner offset {offset_m} m outside the 1 m arc (0 to 1 m)")
+    sign = -1.0 if side == "left" else 1.0
+    d = offset_m / math.sqrt(2.0)
+    return spot(preset, (sign * (width / 2.0 - d), -d), name=f"corner-{side}")
+
+
+def free_kick(
+    preset: Preset | str = FOOTBALL,
+    position_m=(0.0, -20.0),
+    wall_players: int = 4,
+    wall_height_m: float = WALL_HEIGHT_M,
+) -> Scenario:
+    """A direct free kick with a wall 9.15 m away on the line to the goal centre.
+
+    Arguments:
+        preset: the sport.
+        position_m: ball centre (x, y[, z]), m.
+        wall_players: players in the wall (0 for none).
+        wall_height_m: wall height, m.
+
+    Returns:
+        The scenario.
+    """
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    pos = _position(preset, position_m)
+    if not 0 <= int(wall_players) <= 10 or int(wall_players) != wall_players:
+        raise ValueError(f"wall players {wall_players}: valid range is 0 to 10")
+    if not (math.isfinite(wall_height_m) and 0.5 <= wall_height_m <= 3.0):
+        raise ValueError(f"wall height {wall_height_m} m outside 0.5 to 3.0 m")
+    distance = math.hypot(pos[0], pos[1])
+    if wall_players and distance <= WALL_DISTANCE_M + 0.5:
+        raise ValueError(
+            f"free kick {distance:.2f} m from the goal centre leaves no room for a wall at "
+            f"{WALL_DISTANCE_M} m: use --wall-players 0 or a spot further than "
+            f"{WALL_DISTANCE_M + 0.5} m"
+        )
+    wall = None
+    if wall_players:
+        normal = [-pos[0] / distance, -pos[1] / distance]
+        centre = [pos[0] + WALL_DISTANCE_M * normal[0], pos[1] + WALL_DISTANCE_M * normal[1]]
+        wall = Wall(
+            centre_m=jnp.asarray(centre),
+            normal=jnp.asarray(normal),
+            half_width_m=0.5 * WALL_PLAYER_WIDTH_M * wall_players,
+            height_m=float(wall_height_m),
+        )
+    return spot(preset, pos, name="free-kick", wall=wall)
+
+
+def penalty(preset: Preset | str = FOOTBALL) -> Scenario:
+    """A penalty from the preset's (first) penalty mark."""
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    return spot(preset, (0.0, -preset.penalty_marks_m[0]), name="penalty")
+
+
+def futsal_penalty() -> Scenario:
+    """A futsal penalty from the 6 m mark."""
+    return spot(FUTSAL, (0.0, -6.0), name="futsal-penalty")
+
+
+def futsal_second_penalty() -> Scenario:
+    """A futsal kick from the second penalty mark, 10 m."""
+    return spot(FUTSAL, (0.0, -10.0), name="futsal-second-penalty")
