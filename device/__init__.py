@@ -1,5 +1,23 @@
 """Referee wristband: wire format, host link, software band, fault relay and ``band`` CLI."""
 
+import logging as _logging
+
+from device._files import KeyFileError, load_key, write_key
+from device._link import (
+    BandLink,
+    BandNotPairedError,
+    BandRefusedError,
+    Delivery,
+    DeliveryAlarm,
+    DeliveryLog,
+    LinkError,
+    LinkState,
+    LinkStatus,
+    PortError,
+    StateDirBusy,
+    WrongKeyError,
+    default_state_dir,
+)
 from device._protocol import (
     BODY_SIZES,
     KEY_SIZE,
@@ -36,8 +54,39 @@ from device._protocol import (
     parse_packet,
     tag_key_for,
 )
+from device._pty import Pty
+from device._relay import DirectionStats, Faults, Relay
+from device._softband import BandAction, BandServer, PinEvent, SerialAdapter, SoftBand
+
+# A library stays quiet unless the application configures logging (alarms are also raised).
+_logging.getLogger("kickopt.band").addHandler(_logging.NullHandler())
 
 __all__ = [
+    "BandAction",
+    "BandLink",
+    "BandNotPairedError",
+    "BandRefusedError",
+    "BandServer",
+    "Delivery",
+    "DeliveryAlarm",
+    "DeliveryLog",
+    "DirectionStats",
+    "Faults",
+    "KeyFileError",
+    "LinkError",
+    "LinkState",
+    "LinkStatus",
+    "PinEvent",
+    "PortError",
+    "Pty",
+    "Relay",
+    "SerialAdapter",
+    "SoftBand",
+    "StateDirBusy",
+    "WrongKeyError",
+    "default_state_dir",
+    "load_key",
+    "write_key",
     "BODY_SIZES",
     "KEY_SIZE",
     "MAX_CHUNK_SIZE",
