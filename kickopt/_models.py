@@ -214,8 +214,9 @@ class Aero(AbstractModel):
         converter=jnp.asarray, default=(0.0, 0.0, 0.0)
     )
     spin_decay_s: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=SPIN_DECAY_TIME_S)
-    drag: AbstractDragLaw = GoffCarreDrag()
-    lift: AbstractLiftLaw = SaturatingLift()
+    # Factories, not instances: no arrays may be made at import, before x64 is enabled.
+    drag: AbstractDragLaw = eqx.field(default_factory=GoffCarreDrag)
+    lift: AbstractLiftLaw = eqx.field(default_factory=SaturatingLift)
 
     name: ClassVar[str] = "aero"
 

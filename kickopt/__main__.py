@@ -1,0 +1,5 @@
+"""``python -m kickopt``."""
+
+from ._cli import main
+
+raise SystemExit(main())

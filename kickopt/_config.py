@@ -1,0 +1,35 @@
+"""Process-wide JAX settings, applied once where the CLI starts (tests do it in conftest)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def cache_dir() -> Path:
+    """The persistent compilation cache: $KICKOPT_CACHE_DIR, else $XDG_CACHE_HOME/kickopt/jax."""
+    if os.environ.get("KICKOPT_CACHE_DIR"):
+        return Path(os.environ["KICKOPT_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "kickopt" / "jax"
+
+
+def configure_jax() -> None:
+    """float64 everywhere and a persistent compilation cache (off with KICKOPT_NO_CACHE=1).
+
+    Compile time is user-facing in a CLI, so every compiled program is cached on disk. Host
+    callbacks would keep a program out of that cache; the diffrax solves run with
+    ``throw=False`` so that they have none (tests/test_cli.py checks the lowered programs).
+    """
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    if os.environ.get("KICKOPT_NO_CACHE") != "1":
+        path = cache_dir()
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            return  # a read-only home still runs, just without the cache
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
