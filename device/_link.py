@@ -518,7 +518,7 @@ class BandLink:
                         raise _Aborted
             wait = min(next_tx, deadline) - now
             for result in self._read(min(wait, 0.02) if background else wait):
-                verdict = self._judge(result, seq, ack_key, ftype, logged, fields)
+                verdict = self._judge(result, seq, ftype, logged, fields)
                 if verdict == "wrong_key":
                     wrong_key = True
                 elif verdict == "unpaired":
@@ -557,6 +557,9 @@ class BandLink:
         if unpaired:
             reason, cls = "band is not paired (it answers with the all-zero key)", \
                 BandNotPairedError
+        elif wrong_key and ftype == FrameType.PAIR:
+            reason, cls = ("band answers with a key this host does not hold: is it in pairing "
+                           "mode (button held at power-up)?"), WrongKeyError
         elif wrong_key:
             reason, cls = "band answers but its ACKs do not verify: wrong key?", WrongKeyError
         else:
@@ -573,12 +576,21 @@ class BandLink:
         self,
         result: Packet | ProtocolError,
         seq: int,
-        ack_key: bytes,
         ftype: FrameType,
         logged: bool,
         fields: dict[str, Any],
     ) -> tuple[AckBody, int] | str | None:
         """Classifies one decoded frame: an acceptable ACK, a diagnosis, or noise."""
+        if (ftype == FrameType.PAIR and isinstance(result, TagError) and result.raw
+                and result.ftype == FrameType.ACK):
+            # A refused PAIR is answered with the band's current key, not the new one: ours,
+            # or the all-zero key of a band never paired.
+            for key in (self.key, ZERO_KEY):
+                try:
+                    result = parse_packet(result.raw, key)
+                    break
+                except ProtocolError:
+                    pass
         if isinstance(result, TagError) and result.ftype == FrameType.ACK and result.raw:
             try:
                 pkt = parse_packet(result.raw, ZERO_KEY)
