@@ -233,12 +233,13 @@ def _sim(args: argparse.Namespace) -> int:
 
     state = args.state or (args.state_dir or default_state_dir()) / "softband.json"
     state.parent.mkdir(parents=True, exist_ok=True)
-    band = SoftBand(state, pairing=args.pairing, on_event=None if args.quiet else print_event)
     stop = threading.Event()
     # SIGTERM ends the band like Ctrl-C, so the pty symlink is removed.
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with Pty(args.link) as pty:
-        print(pty.name, flush=True)
+        print(pty.name, flush=True)  # first line: the path, before any pin event
+        band = SoftBand(state, pairing=args.pairing,
+                        on_event=None if args.quiet else print_event)
         server = BandServer(band, pty, baud=args.baud or None).start()
         try:
             while not stop.wait(0.2):

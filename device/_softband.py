@@ -429,5 +429,8 @@ def print_event(event: PinEvent) -> None:
     """Writes a pin event to stdout as one JSON line (the simavr harness prints the same)."""
     line = {"t_ms": event.t_ms, "pin": event.pin, "port": PIN_NAMES[event.pin],
             "level": event.level}
-    sys.stdout.write(json.dumps(line) + "\n")
-    sys.stdout.flush()
+    try:
+        sys.stdout.write(json.dumps(line) + "\n")
+        sys.stdout.flush()
+    except (BrokenPipeError, ValueError):
+        pass  # nobody reads the events any more; the band keeps serving
