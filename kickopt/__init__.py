@@ -8,6 +8,7 @@ from ._flight import Flight as Flight
 from ._flight import default_model as default_model
 from ._flight import flight_from_solution as flight_from_solution
 from ._flight import simulate as simulate
+from ._flight import simulate_unjitted as simulate_unjitted
 from ._integrate import RK4 as RK4
 from ._integrate import AbstractIntegrator as AbstractIntegrator
 from ._integrate import Diffrax as Diffrax

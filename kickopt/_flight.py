@@ -106,12 +106,15 @@ def flight_from_solution(sol: Solution, kick: Kick, scenario: Scenario) -> Fligh
     )
 
 
-@eqx.filter_jit
-def _simulate(kick, scenario, model, integrator, save_samples):
+def simulate_unjitted(kick, scenario, model, integrator, save_samples=False) -> Flight:
+    """:func:`simulate` without its ``jit`` and defaults, to call inside one's own ``jit``."""
     y0 = launch_state(kick, scenario.ball_position_m)
     events = Events(planes=scenario.planes, ground_z_m=scenario.ball_radius_m)
     sol = integrator.solve(model, y0, events, save_samples=save_samples)
     return flight_from_solution(sol, kick, scenario)
+
+
+_simulate = eqx.filter_jit(simulate_unjitted)
 
 
 def simulate(

@@ -11,7 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import kickopt as ko
-from kickopt._flight import _simulate
+from kickopt._flight import _simulate, simulate_unjitted
 
 G = 9.81
 NO_PLANES = jnp.zeros((0, 4))
@@ -161,7 +161,7 @@ def test_vmap_equals_python_loop():
     kicks = _random_kicks(6, seed=3)
     batched = jax.vmap(lambda k: _simulate(k, scenario, model, ko.RK4(), False))(kicks)
     for i in range(6):
-        single = ko.simulate(jax.tree.map(lambda a: a[i], kicks), scenario, model)
+        single = ko.simulate(jax.tree.map(lambda a, i=i: a[i], kicks), scenario, model)
         np.testing.assert_allclose(batched.crossing_position_m[i], single.crossing_position_m,
                                    rtol=1e-12, atol=1e-12)
         assert int(batched.outcome[i]) == int(single.outcome)
@@ -170,13 +170,9 @@ def test_vmap_equals_python_loop():
 def test_simulate_compiles_once_for_new_kick_values():
     scenario = ko.penalty()
     model = ko.default_model(scenario)
-    traced = eqx.filter_jit(eqx.debug.assert_max_traces(
-        lambda k: _simulate.__wrapped__(k, scenario, model, ko.RK4(), False)
-        if hasattr(_simulate, "__wrapped__") else ko.simulate(k, scenario, model),
-        max_traces=1,
-    ))
+    traced = eqx.filter_jit(eqx.debug.assert_max_traces(simulate_unjitted, max_traces=1))
     for speed in (20.0, 24.0, 31.0):
-        traced(ko.Kick.from_cli_units(speed, 8.0, 3.0, 1.0, 0.0))
+        traced(ko.Kick.from_cli_units(speed, 8.0, 3.0, 1.0, 0.0), scenario, model, ko.RK4())
 
 
 def test_programs_have_no_host_callbacks():
