@@ -97,6 +97,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("sim", help="software wristband on a pseudo-terminal (no hardware)")
     p.add_argument("--pty", action="store_true", default=True,
                    help="serve on a new pseudo-terminal and print its path (the default)")
+    p.add_argument("--serve", metavar="URL", default=None,
+                   help="serve on this existing serial port / pyserial URL instead of a pty")
     p.add_argument("--link", type=Path, default=None,
                    help="also make a symlink to the pty at this path")
     p.add_argument("--pairing", action="store_true", help="start with the pairing button held")
@@ -229,26 +231,42 @@ def _monitor(args: argparse.Namespace) -> int:
 
 
 def _sim(args: argparse.Namespace) -> int:
-    from device._softband import BandServer, SoftBand, print_event
+    from device._softband import SerialAdapter
 
     state = args.state or (args.state_dir or default_state_dir()) / "softband.json"
     state.parent.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
     # SIGTERM ends the band like Ctrl-C, so the pty symlink is removed.
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with Pty(args.link) as pty:
-        print(pty.name, flush=True)  # first line: the path, before any pin event
-        band = SoftBand(state, pairing=args.pairing,
-                        on_event=None if args.quiet else print_event)
-        server = BandServer(band, pty, baud=args.baud or None).start()
+    if args.serve:
+        import serial
+
         try:
-            while not stop.wait(0.2):
-                pass
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+            port = serial.serial_for_url(args.serve, baudrate=args.baud or 9600, timeout=0.01)
+        except (serial.SerialException, ValueError) as exc:
+            raise PortError(f"cannot open port {args.serve}: {exc}") from None
+        with port:
+            print(args.serve, flush=True)
+            _serve(SerialAdapter(port), state, args, stop)
+    else:
+        with Pty(args.link) as pty:
+            print(pty.name, flush=True)  # first line: the path, before any pin event
+            _serve(pty, state, args, stop)
     return EXIT_OK
+
+
+def _serve(port, state: Path, args: argparse.Namespace, stop: threading.Event) -> None:  # noqa: ANN001
+    from device._softband import BandServer, SoftBand, print_event
+
+    band = SoftBand(state, pairing=args.pairing, on_event=None if args.quiet else print_event)
+    server = BandServer(band, port, baud=args.baud or None).start()
+    try:
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -257,6 +257,7 @@ class BandLink:
         self.log = DeliveryLog(self.state_dir / LOG_FILE)
 
         self._port: serial.SerialBase | None = None
+        self._open_error: str | None = None  # logged once per distinct failure
         self._next_open = 0.0
         self._decoder = FrameDecoder(self.key)
         self._recent: deque[tuple[bool, int]] = deque(maxlen=5)
@@ -340,8 +341,6 @@ class BandLink:
         return self._host_seq
 
     # -- port -----------------------------------------------------------------------------
-
-    _open_error: str | None = None
 
     def _ensure_port(self) -> bool:
         if self._port is not None:

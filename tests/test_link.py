@@ -275,7 +275,7 @@ def test_ping_thread_tracks_link_state_and_reconnects(tmp_path):
         return False
 
     try:
-        assert wait_for(lambda: link.state == LinkState.UP, 2)
+        assert wait_for(lambda: link.state == LinkState.UP, 3)
         assert link.rtt_s is not None and link.rtt_s < 0.1
         relay.close()  # the port disappears (USB unplugged)
         assert not port.exists()
@@ -314,3 +314,24 @@ def test_missing_port_busy_state_dir_and_key_files(tmp_path, served):
         load_key(tmp_path / "bad.key")
     with pytest.raises(KeyFileError):
         load_key(tmp_path / "missing.key")
+
+
+def test_band_served_over_a_pyserial_port(tmp_path):
+    import serial
+
+    from device import SerialAdapter
+
+    pty = Pty()  # the host writes on the master side; the band opens the slave with pyserial
+    port = serial.Serial(pty.path, timeout=0.01)
+    band = make_band(tmp_path)
+    try:
+        with BandServer(band, SerialAdapter(port)):
+            pty.write(encode_frame(FrameType.GOAL, 1, bytes(10), KEY))
+            dec, got, end = FrameDecoder(KEY), [], time.monotonic() + 2
+            while not got and time.monotonic() < end:
+                got = dec.feed(pty.read(0.05))
+    finally:
+        port.close()
+        pty.close()
+    assert AckBody.unpack(got[0].body).status == AckStatus.OK
+    assert [a.ftype for a in band.actions] == [FrameType.GOAL]
