@@ -513,7 +513,7 @@ class BandLink:
                 next_tx = max(next_tx + self.retransmit_interval, now)
             if background:
                 with self._urgent_lock:
-                    if self._urgent:
+                    if self._urgent or self._closed.is_set():
                         raise _Aborted
             wait = min(next_tx, deadline) - now
             for result in self._read(min(wait, 0.02) if background else wait):
