@@ -1,0 +1,102 @@
+"""Law 10 judgement: goal, woodwork, wide, over, short, blocked, and the signed margin."""
+
+import math
+
+import jax.numpy as jnp
+import pytest
+
+import kickopt as ko
+
+G = 9.81
+
+
+def aimed_vacuum_kick(scenario, x, z, t=0.5):
+    """A drag-free kick whose centre crosses y = 0 at (x, z) after t seconds."""
+    x0, y0, z0 = (float(v) for v in scenario.ball_position_m)
+    vx, vy, vz = (x - x0) / t, -y0 / t, (z - z0 + 0.5 * G * t * t) / t
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    # Azimuth from the line ball -> goal centre, positive (clockwise) towards +x.
+    azimuth = math.atan2(-y0, -x0) - math.atan2(vy, vx)
+    return ko.Kick(jnp.asarray(speed), jnp.asarray(math.asin(vz / speed)), jnp.asarray(azimuth))
+
+
+@pytest.mark.parametrize(
+    "x,z,expected",
+    [
+        (0.0, 1.0, ko.Outcome.GOAL),
+        (3.50, 1.0, ko.Outcome.GOAL),  # 5 cm inside the post's clean-entry limit
+        (-3.50, 2.30, ko.Outcome.GOAL),
+        (3.60, 1.0, ko.Outcome.WOODWORK),  # the ball's surface reaches the inner face
+        (-3.85, 1.0, ko.Outcome.WOODWORK),  # centre outside the face, still meets the post
+        (3.95, 1.0, ko.Outcome.WIDE),  # side netting: past the post, never a goal
+        (0.5, 2.40, ko.Outcome.WOODWORK),  # the bar
+        (0.5, 2.70, ko.Outcome.OVER),
+        (5.5, 2.9, ko.Outcome.WIDE),
+    ],
+)
+def test_law_10_outcomes(x, z, expected):
+    scenario = ko.penalty()
+    flight = ko.simulate(aimed_vacuum_kick(scenario, x, z), scenario, ko.Vacuum())
+    assert float(flight.crossing_position_m[0]) == pytest.approx(x, abs=1e-9)
+    assert float(flight.crossing_position_m[2]) == pytest.approx(z, abs=1e-9)
+    assert ko.Outcome(int(flight.outcome)) is expected
+
+
+@pytest.mark.parametrize(
+    "x,z,margin",
+    [(0.0, 1.0, 1.33), (3.50, 1.0, 0.05), (3.95, 1.0, -0.40), (0.0, 2.63, -0.30),
+     (3.85, 2.63, -0.3 * math.sqrt(2.0))],
+)
+def test_margin_is_signed_distance_to_the_clean_opening(x, z, margin):
+    scenario = ko.penalty()
+    flight = ko.simulate(aimed_vacuum_kick(scenario, x, z), scenario, ko.Vacuum())
+    assert float(flight.margin_m) == pytest.approx(margin, abs=1e-9)
+
+
+def test_short_kick_never_reaches_the_line():
+    scenario = ko.penalty()
+    flight = ko.simulate(ko.Kick.from_cli_units(8.0, 10.0, 0.0), scenario)
+    assert ko.Outcome(int(flight.outcome)) is ko.Outcome.SHORT
+    assert not bool(flight.crossed) and bool(flight.landed)
+    assert float(flight.margin_m) == pytest.approx(float(flight.end_position_m[1]))
+    assert float(flight.margin_m) < 0
+
+
+def test_wall_blocks_a_low_free_kick_and_a_high_one_clears_it():
+    scenario = ko.free_kick("football", (0.0, -22.0), wall_players=4, wall_height_m=1.85)
+    low = ko.simulate(ko.Kick.from_cli_units(25.0, 6.0, 0.0), scenario)
+    assert ko.Outcome(int(low.outcome)) is ko.Outcome.BLOCKED
+    assert float(low.wall_clearance_m) < 0
+    # Wide of the 2 m wall and low: clears it on the side.
+    side = ko.simulate(ko.Kick.from_cli_units(25.0, 6.0, 8.0), scenario)
+    assert float(side.wall_clearance_m) > 0
+    assert ko.Outcome(int(side.outcome)) is not ko.Outcome.BLOCKED
+
+
+def test_wall_geometry():
+    scenario = ko.free_kick("football", (6.0, -18.0), wall_players=5)
+    wall = scenario.wall
+    distance = float(jnp.linalg.norm(wall.centre_m - scenario.ball_position_m[:2]))
+    assert distance == pytest.approx(9.15)
+    assert float(wall.half_width_m) == pytest.approx(1.25)
+    to_goal = -scenario.ball_position_m[:2] / jnp.linalg.norm(scenario.ball_position_m[:2])
+    assert float(jnp.dot(wall.normal, to_goal)) == pytest.approx(1.0)
+
+
+def test_futsal_goal_and_corner_positions():
+    s = ko.futsal_penalty()
+    assert float(s.goal_width_m) == 3.0 and float(s.ball_radius_m) == 0.1
+    assert tuple(float(v) for v in s.ball_position_m) == (0.0, -6.0, 0.1)
+    c = ko.corner("football", "right")
+    flag = jnp.array([34.0, 0.0])
+    assert float(jnp.linalg.norm(c.ball_position_m[:2] - flag)) < 1.0
+    assert ko.corner("football", "left", 70.0).ball_position_m[0] < -34.5
+
+
+def test_bad_scenarios_raise_one_line_errors():
+    with pytest.raises(ValueError, match="y < 0"):
+        ko.spot("football", (0.0, 3.0))
+    with pytest.raises(ValueError, match="wall"):
+        ko.free_kick("football", (0.0, -8.0))
+    with pytest.raises(ValueError, match="unknown preset"):
+        ko.get_preset("rugby")
