@@ -1,0 +1,234 @@
+"""The wristband firmware running in simavr, as a Python context manager.
+
+:class:`SimulatedBand` builds the firmware and the harness if needed (``make``), starts
+``device/sim/build/band_sim`` on the ELF, and collects its JSON lines: the pty path, every pin
+change of PB5 (goal LED), PD3 (motor), PB0 (link LED) and PB1 (benchmark builds only) with the
+simulated time, ``rx_end`` (a frame delimiter reached the AVR) and ``tx_start`` (first byte of a
+band frame). EEPROM lives in a file, so :meth:`SimulatedBand.power_cycle` keeps it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+FIRMWARE_DIR = ROOT / "firmware"
+SIM_DIR = ROOT / "sim"
+HARNESS = SIM_DIR / "build" / "band_sim"
+
+PIN_NAMES = {"PB5": "goal_led", "PD3": "motor", "PB0": "link_led", "PB1": "bench"}
+TOOLS = ("make", "gcc", "avr-gcc", "avr-objcopy", "avr-size", "pkg-config")
+
+
+class SimError(RuntimeError):
+    """The harness could not be built or started, or it stopped unexpectedly."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One harness line: a pin change (``pin``/``value``) or an event (``kind``)."""
+
+    kind: str  # "pin", "rx_end", "tx_start", "reset", "crash", "exit"
+    t_ms: float  # simulated time since power-up of this run
+    cycle: int
+    pin: str | None = None
+    value: int | None = None
+    run: int = 0  # which power-up of the band (0, 1, ... after power_cycle)
+
+
+def missing_tools() -> list[str]:
+    """Names of the build tools and libraries the simulated band needs that are absent."""
+    missing = [t for t in TOOLS if shutil.which(t) is None]
+    if shutil.which("pkg-config") and subprocess.run(
+        ["pkg-config", "--exists", "simavr", "simavrparts"], capture_output=True
+    ).returncode:
+        missing.append("libsimavr-dev (pkg-config simavr simavrparts)")
+    return missing
+
+
+def firmware_elf(baud: int = 9600, bench: bool = False) -> Path:
+    """Path of the firmware ELF for ``baud`` (and the PB1-instrumented benchmark variant)."""
+    sub = "build" if baud == 9600 and not bench else f"build/{baud}{'-bench' if bench else ''}"
+    return FIRMWARE_DIR / sub / "band.elf"
+
+
+def build(baud: int = 9600, bench: bool = False) -> Path:
+    """Runs make for the firmware (``baud``) and the harness; returns the ELF path."""
+    elf = firmware_elf(baud, bench)
+    build_dir = elf.parent.relative_to(FIRMWARE_DIR)
+    cmds = [
+        ["make", "-s", "-C", str(FIRMWARE_DIR), f"BAUD={baud}", f"BUILD={build_dir}",
+         *(["BENCH=1"] if bench else []), "all"],
+        ["make", "-s", "-C", str(SIM_DIR)],
+    ]
+    for cmd in cmds:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
+            raise SimError(f"{' '.join(cmd[:4])} failed: " + " | ".join(tail))
+    return elf
+
+
+def firmware_size(elf: Path) -> dict[str, int]:
+    """Flash (text + data) and static RAM (data + bss) of an ELF, from ``avr-size``."""
+    out = subprocess.run(["avr-size", str(elf)], capture_output=True, text=True, check=True)
+    text, data, bss = (int(x) for x in out.stdout.splitlines()[1].split()[:3])
+    return {"text": text, "data": data, "bss": bss, "flash": text + data, "ram": data + bss}
+
+
+class SimulatedBand:
+    """The firmware in simavr behind a pseudo-terminal.
+
+    Arguments:
+        button: hold the pairing button (PD2) at power-up.
+        eeprom: EEPROM image file (created if missing); a temporary one by default.
+        baud: firmware baud rate (each rate is its own build).
+        bench: use the PB1-instrumented benchmark build.
+        speed: simulated seconds per wall-clock second (1.0: real time, for host links).
+        build_first: run make before starting.
+    """
+
+    def __init__(
+        self,
+        *,
+        button: bool = False,
+        eeprom: str | os.PathLike[str] | None = None,
+        baud: int = 9600,
+        bench: bool = False,
+        speed: float = 1.0,
+        build_first: bool = True,
+    ) -> None:
+        self.button = button
+        self.baud = baud
+        self.bench = bench
+        self.speed = speed
+        self._tmp = None
+        if eeprom is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="band-ee-")
+            eeprom = Path(self._tmp.name) / "eeprom.bin"
+        self.eeprom = Path(eeprom)
+        self.elf = build(baud, bench) if build_first else firmware_elf(baud, bench)
+        self.events: list[Event] = []
+        self.port: str = ""
+        self.run = -1
+        self._proc: subprocess.Popen[str] | None = None
+        self._reader: threading.Thread | None = None
+        self._cond = threading.Condition()
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def start(self) -> SimulatedBand:
+        """Powers the band up (a new harness process); returns self."""
+        if self._proc is not None:
+            raise SimError("band already running")
+        cmd = [str(HARNESS), "--eeprom", str(self.eeprom), "--speed", str(self.speed)]
+        if self.button:
+            cmd.append("--button")
+        cmd.append(str(self.elf))
+        self._proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1
+        )
+        first = self._proc.stdout.readline() if self._proc.stdout else ""
+        try:
+            self.port = json.loads(first)["pty"]
+        except (ValueError, KeyError):
+            err = self._proc.stderr.read() if self._proc.stderr else ""
+            self._proc.kill()
+            self._proc = None
+            raise SimError(f"harness did not start: {err.strip()[-300:] or first!r}") from None
+        self.run += 1
+        self._reader = threading.Thread(target=self._read, args=(self._proc, self.run),
+                                        daemon=True)
+        self._reader.start()
+        return self
+
+    def _read(self, proc: subprocess.Popen[str], run: int) -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            try:
+                d = json.loads(line)
+            except ValueError:
+                continue
+            if "pin" in d:
+                ev = Event("pin", d["t_ms"], d["cyc"], d["pin"], d["v"], run)
+            else:
+                ev = Event(d.get("ev", "?"), d.get("t_ms", 0.0), d.get("cyc", 0), run=run)
+            with self._cond:
+                self.events.append(ev)
+                self._cond.notify_all()
+        if proc.stderr is not None:
+            proc.stderr.read()  # drain so the harness never blocks on a full pipe
+
+    def stop(self) -> None:
+        """Powers the band down (SIGTERM; the harness saves EEPROM on the way out)."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        if self._reader is not None:
+            self._reader.join(timeout=5)
+
+    def power_cycle(self, button: bool | None = None) -> None:
+        """Stops and restarts the band (EEPROM kept); the pty path changes."""
+        self.stop()
+        if button is not None:
+            self.button = button
+        self.start()
+
+    def close(self) -> None:
+        """Stops the band and removes a temporary EEPROM file."""
+        self.stop()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+    def __enter__(self) -> SimulatedBand:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def alive(self) -> bool:
+        """True while the harness runs."""
+        return self._proc is not None and self._proc.poll() is None
+
+    # -- events ---------------------------------------------------------------------------
+    def pin_events(self, pin: str, run: int | None = None) -> list[Event]:
+        """Pin changes of ``pin`` ("PB5", "PD3", "PB0", "PB1") in ``run`` (default: current)."""
+        run = self.run if run is None else run
+        with self._cond:
+            return [e for e in self.events if e.kind == "pin" and e.pin == pin and e.run == run]
+
+    def kinds(self, kind: str, run: int | None = None) -> list[Event]:
+        """Events of one kind ("rx_end", "tx_start", "reset", "crash") in ``run``."""
+        run = self.run if run is None else run
+        with self._cond:
+            return [e for e in self.events if e.kind == kind and e.run == run]
+
+    def wait_for(self, pred, timeout: float = 5.0) -> Event | None:
+        """Waits until an event satisfies ``pred``; returns it, or None on timeout."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            seen = 0
+            while True:
+                for e in self.events[seen:]:
+                    if pred(e):
+                        return e
+                seen = len(self.events)
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
