@@ -1,0 +1,125 @@
+"""``kickopt simulate``: the --json contract, the table, the plot, and one-line input errors."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from kickopt._cli import main
+
+
+@pytest.fixture(autouse=True)
+def _no_user_cache(monkeypatch):
+    monkeypatch.setenv("KICKOPT_NO_CACHE", "1")
+
+
+def run(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_contract_and_round_trip_with_the_api(capsys):
+    code, out, err = run(capsys, "simulate", "--scenario", "penalty", "--speed", "25",
+                         "--elevation", "8", "--azimuth", "5", "--sidespin", "3", "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    for key in ("outcome", "crossing", "apex", "landing", "speed_at_crossing_mps", "margin_m",
+                "model", "integrator", "kick"):
+        assert key in report
+    assert report["outcome"] == "goal"
+    assert set(report["crossing"]) == {"t", "x", "y", "z"}
+    assert set(report["apex"]) == {"t", "x", "y", "z"}
+    assert set(report["landing"]) == {"t", "x", "y"}
+    assert report["kick"]["speed_mps"] == 25.0 and report["kick"]["sidespin_rps"] == 3.0
+    assert (report["model"], report["integrator"]) == ("aero", "rk4")
+    import kickopt as ko
+
+    flight = ko.simulate(ko.Kick.from_cli_units(25.0, 8.0, 5.0, 3.0, 0.0), ko.penalty())
+    assert report["crossing"]["x"] == pytest.approx(float(flight.crossing_position_m[0]))
+    assert report["crossing"]["z"] == pytest.approx(float(flight.crossing_position_m[2]))
+
+
+def test_short_kick_has_null_crossing(capsys):
+    code, out, _ = run(capsys, "simulate", "--scenario", "futsal-second-penalty", "--speed",
+                       "6", "--elevation", "5", "--json")
+    report = json.loads(out)
+    assert code == 0 and report["crossing"] is None and report["outcome"] == "short"
+    assert report["speed_at_crossing_mps"] is None
+
+
+def test_table_and_plot(capsys, tmp_path):
+    png = tmp_path / "free.png"
+    code, out, err = run(capsys, "simulate", "--scenario", "free-kick", "--from", "4,-22",
+                         "--speed", "26", "--elevation", "17", "--sidespin", "5",
+                         "--plot", str(png))
+    assert code == 0, err
+    for word in ("outcome", "crossing", "apex", "speed at goal line", "km/h", "lateral curl",
+                 "wall clearance"):
+        assert word in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["free.png"]  # no temporary left behind
+
+
+def test_seed_corner_output_flags_the_implied_radius(capsys):
+    code, out, _ = run(capsys, "simulate", "--model", "seed-corner", "--speed", "29.5",
+                       "--elevation", "45", "--json")
+    assert code == 0
+    assert "0.220 m" in json.loads(out)["notes"][0]
+
+
+@pytest.mark.parametrize(
+    "argv,flag",
+    [
+        (["--speed", "-3"], "--speed"),
+        (["--speed", "0"], "--speed"),
+        (["--elevation", "90"], "--elevation"),
+        (["--elevation", "-95"], "--elevation"),
+        (["--elevation", "nan"], "--elevation"),
+        (["--speed", "inf"], "--speed"),
+        (["--sidespin", "99"], "--sidespin"),
+        (["--preset", "rugby"], "--preset"),
+        (["--scenario", "throw-in"], "--scenario"),
+        (["--from", "1,2,3,4"], "--from"),
+        (["--from", "a,b"], "--from"),
+        (["--from", "0,5"], "y < 0"),
+        (["--scenario", "futsal-penalty", "--preset", "football"], "--preset futsal"),
+        (["--scenario", "free-kick", "--wall-height", "7"], "--wall-height"),
+        (["--plot", "out.jpg"], "--plot"),
+        (["--plot", "/nonexistent/dir/x.png"], "--plot"),
+        (["--model", "magic"], "--model"),
+    ],
+)
+def test_bad_input_is_one_line_with_exit_2(capsys, argv, flag):
+    code, out, err = run(capsys, "simulate", *argv)
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and flag in lines[0] and "Traceback" not in err
+
+
+def test_bad_input_through_argparse_exits_2(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "--speed", "fast"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--speed" in err
+
+
+def test_console_script_end_to_end(tmp_path):
+    env = dict(os.environ, KICKOPT_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("KICKOPT_NO_CACHE")
+    exe = os.path.join(os.path.dirname(sys.executable), "kickopt")
+    proc = subprocess.run([exe, "simulate", "--scenario", "corner", "--json"], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["scenario"] == "corner-left"
+    assert any((tmp_path / "cache").iterdir())  # the persistent compilation cache is used
+    bad = subprocess.run([exe, "simulate", "--speed", "-1"], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
