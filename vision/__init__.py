@@ -1,0 +1,1 @@
+"""Goal-line vision (placeholder package; see DESIGN.md)."""
