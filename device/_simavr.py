@@ -84,6 +84,24 @@ def firmware_size(elf: Path) -> dict[str, int]:
     return {"text": text, "data": data, "bss": bss, "flash": text + data, "ram": data + bss}
 
 
+EEPROM_SIZE = 1024
+PAIRED_MAGIC = 0xA5
+
+
+def write_paired_eeprom(path: str | os.PathLike[str], key: bytes) -> None:
+    """Writes an EEPROM image of a band paired with ``key`` and fresh counters.
+
+    Layout (firmware main.c): byte 0 = 0xA5 when paired, bytes 1..32 = key, counter records
+    at 0x40 and 0x50 (absent here: erased 0xFF, so high-water and band seq start at 0).
+    """
+    if len(key) != 32:
+        raise ValueError(f"key must be 32 bytes, got {len(key)}")
+    image = bytearray(b"\xff" * EEPROM_SIZE)
+    image[0] = PAIRED_MAGIC
+    image[1:33] = key
+    Path(path).write_bytes(bytes(image))
+
+
 class SimulatedBand:
     """The firmware in simavr behind a pseudo-terminal.
 
@@ -94,6 +112,8 @@ class SimulatedBand:
         bench: use the PB1-instrumented benchmark build.
         speed: simulated seconds per wall-clock second (1.0: real time, for host links).
         build_first: run make before starting.
+        link: keep a symlink here to the current pty, so a host can reopen "the same port"
+            after :meth:`power_cycle` (which gives a new pty).
     """
 
     def __init__(
@@ -105,11 +125,13 @@ class SimulatedBand:
         bench: bool = False,
         speed: float = 1.0,
         build_first: bool = True,
+        link: str | os.PathLike[str] | None = None,
     ) -> None:
         self.button = button
         self.baud = baud
         self.bench = bench
         self.speed = speed
+        self.link = Path(link) if link is not None else None
         self._tmp = None
         if eeprom is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="band-ee-")
@@ -144,6 +166,11 @@ class SimulatedBand:
             self._proc = None
             raise SimError(f"harness did not start: {err.strip()[-300:] or first!r}") from None
         self.run += 1
+        if self.link is not None:
+            tmp = self.link.with_name(f".{self.link.name}.tmp")
+            tmp.unlink(missing_ok=True)
+            os.symlink(self.port, tmp)
+            os.replace(tmp, self.link)
         self._reader = threading.Thread(target=self._read, args=(self._proc, self.run),
                                         daemon=True)
         self._reader.start()

@@ -307,6 +307,9 @@ int main(void)
     uint8_t pairing;
     uint32_t hw = 0, tx = 0, last_tick = 0;
 
+    /* INT0/INT1 stay disabled; edge mode only because simavr 1.6 polls the pins of
+     * level-mode external interrupts every few cycles, which costs a host core. */
+    EICRA = _BV(ISC01) | _BV(ISC11);
     DDRB = _BV(PIN_GOAL) | _BV(PIN_LINK);
     DDRD = _BV(PIN_MOTOR);
     PORTD = _BV(PIN_BUTTON); /* pull-up on the button */

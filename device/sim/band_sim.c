@@ -1,6 +1,6 @@
 /* simavr harness for the wristband firmware.
  * Runs the ELF on a simulated ATmega328P in (about) real time, bridges USART0 to a
- * pseudo-terminal with simavr's uart_pty part, and prints JSON lines on stdout:
+ * pseudo-terminal, and prints JSON lines on stdout:
  *   {"pty": "/dev/pts/N"}                                      first line
  *   {"pin": "PB5", "v": 1, "cyc": C, "t_ms": T}                every change of PB5, PD3, PB0, PB1
  *   {"ev": "rx_end", "cyc": C, "t_ms": T}                      a 0x00 delimiter reached the AVR
@@ -8,11 +8,15 @@
  *   {"ev": "reset" | "crash" | "exit", ...}
  * Usage: band_sim [--button] [--eeprom FILE] [--speed X] [--freq HZ] firmware.elf */
 #include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <pty.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/prctl.h>
+#include <termios.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -22,14 +26,24 @@
 #include "sim_avr.h"
 #include "sim_elf.h"
 #include "sim_interrupts.h"
-#include "uart_pty.h"
+#include "sim_time.h"
 
 #define EE_SIZE 1024
 #define USART_RX_VECTOR 18 /* ATmega328P USART_RX_vect */
 
 static volatile sig_atomic_t stop;
 static avr_t *avr;
-static uart_pty_t pty;
+/* Own pty bridge instead of simavr's uart_pty part: in simavr 1.6 uart_pty stalls for good
+ * when a burst of more than ~500 bytes arrives (its XON/XOFF flush never resumes). Here the
+ * host's bytes are handed to the UART one per byte time, like a real wire, from this thread. */
+static int pty_master = -1, pty_slave = -1;
+static char pty_name[128];
+static avr_irq_t *uart_in;
+static uint8_t inq[1 << 16];
+static unsigned inq_head, inq_tail;
+static int feeding;
+static uint8_t outq[1 << 16];
+static unsigned outq_len;
 static double freq = 16e6, speed = 1.0;
 static struct timespec wall0;
 static const char *ee_path;
@@ -40,6 +54,88 @@ static void (*core_reset)(avr_t *);
 static uint8_t rxq[4096];
 static unsigned rxq_head, rxq_tail;
 static int last_tx = 0;
+
+static avr_uart_t *uart0;
+
+/* Cycles of one 8N1 byte (10 bit times) at the baud rate the firmware programmed (UBRR0,
+ * U2X0). simavr 1.6 ignores U2X and counts 11 bits, so 115200 baud ran at 58823 there: set
+ * its per-byte time right, for both directions, whenever it differs. */
+static avr_cycle_count_t byte_cycles(void)
+{
+    unsigned ubrr = ((avr->data[0xC5] & 0x0F) << 8) | avr->data[0xC4];
+    unsigned div = (avr->data[0xC0] & 0x02) ? 8 : 16;
+    avr_cycle_count_t c = (avr_cycle_count_t)(10u * div * (ubrr + 1));
+    if (uart0 && uart0->cycles_per_byte != c)
+        uart0->cycles_per_byte = c;
+    return c + c / 100; /* hand bytes over 1 % slower than the UART drains them */
+}
+
+static avr_uart_t *find_uart0(void)
+{
+    avr_io_t *io;
+    for (io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "uart") &&
+            io->irq_ioctl_get == AVR_IOCTL_UART_GETIRQ('0'))
+            return (avr_uart_t *)io;
+    return NULL;
+}
+
+static avr_cycle_count_t feed_timer(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    (void)a;
+    (void)param;
+    if (inq_head == inq_tail) {
+        feeding = 0;
+        return 0;
+    }
+    /* The pty exists before the firmware has enabled its receiver (UCSR0B.RXEN0, bit 4 of
+     * 0xC1); hold the host's early bytes instead of letting the UART drop them. */
+    if (!(avr->data[0xC1] & (1 << 4)))
+        return when + byte_cycles();
+    avr_raise_irq(uart_in, inq[inq_tail++ % sizeof inq]);
+    return when + byte_cycles();
+}
+
+static void pty_flush_out(void)
+{
+    if (outq_len) {
+        ssize_t w = write(pty_master, outq, outq_len);
+        if (w > 0) {
+            memmove(outq, outq + w, outq_len - (size_t)w);
+            outq_len -= (unsigned)w;
+        }
+    }
+}
+
+/* Reads whatever the host wrote (non-blocking) and starts the byte feeder. */
+static void pty_poll_in(void)
+{
+    uint8_t buf[512];
+    ssize_t r;
+    while (inq_head - inq_tail < sizeof inq - sizeof buf &&
+           (r = read(pty_master, buf, sizeof buf)) > 0) {
+        for (ssize_t i = 0; i < r; i++)
+            inq[inq_head++ % sizeof inq] = buf[i];
+    }
+    if (!feeding && inq_head != inq_tail) {
+        feeding = 1;
+        avr_cycle_timer_register(avr, 1, feed_timer, NULL);
+    }
+    pty_flush_out();
+}
+
+static int pty_open(void)
+{
+    struct termios tio;
+    if (openpty(&pty_master, &pty_slave, pty_name, NULL, NULL) < 0)
+        return -1;
+    /* Raw both ways; the slave stays open here so a host closing it never makes EIO. */
+    tcgetattr(pty_slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(pty_slave, TCSANOW, &tio);
+    fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
+    return 0;
+}
 
 static void on_signal(int sig)
 {
@@ -102,6 +198,9 @@ static void on_uart_out(struct avr_irq_t *irq, uint32_t value, void *param)
     if (last_tx == 0)
         emit("\"ev\": \"tx_start\"");
     last_tx = (int)(value & 0xFF);
+    if (outq_len < sizeof outq)
+        outq[outq_len++] = (uint8_t)value; /* a host that never reads loses the excess */
+    pty_flush_out();
 }
 
 static void on_reset(avr_t *a)
@@ -123,15 +222,36 @@ static double wall_now(void)
 /* Sleeps until wall time catches up with simulated time: real time without drift. */
 static void pace(avr_cycle_count_t cycle)
 {
-    double ahead = (double)cycle / freq / speed - wall_now();
+    static double last_io;
+    double now = wall_now(), ahead = (double)cycle / freq / speed - now;
     if (ahead > 0.0002) {
-        struct timespec d = {(time_t)ahead, (long)((ahead - (double)(time_t)ahead) * 1e9)};
-        nanosleep(&d, NULL);
+        /* Wait on the pty, so host bytes are picked up at once rather than after the nap. */
+        struct pollfd pfd = {.fd = pty_master, .events = POLLIN};
+        int ms = (int)(ahead * 1000.0);
+        if (ms == 0) {
+            struct timespec d = {0, (long)(ahead * 1e9)};
+            nanosleep(&d, NULL);
+        } else {
+            poll(&pfd, 1, ms);
+        }
+    } else if (now - last_io < 0.0002) {
+        return; /* behind real time: no syscall per wake-up, at most one per 0.2 ms */
     }
+    last_io = now;
+    byte_cycles(); /* keeps simavr's per-byte time right once the firmware set the baud */
+    pty_poll_in();
 }
+
+static avr_cycle_count_t slept_cycles;
 
 static void rt_sleep(avr_t *a, avr_cycle_count_t how_long)
 {
+    static avr_cycle_count_t next_check;
+    slept_cycles += how_long + 1;
+    /* simavr sleeps in slices of at most 1000 cycles: look at the clock every 0.1 ms only. */
+    if (a->cycle + how_long < next_check)
+        return;
+    next_check = a->cycle + how_long + (avr_cycle_count_t)(freq * speed / 10000.0);
     pace(a->cycle + how_long);
 }
 
@@ -182,7 +302,7 @@ int main(int argc, char **argv)
         char pad[sizeof(elf_firmware_t) + 4096];
     } fw;
     const char *elf = NULL;
-    int button = 0, i, saved_stdout, rc = 0;
+    int button = 0, i, saved_stdout, rc = 0, log_level = 0;
     unsigned long iter = 0;
     double last_save = 0;
 
@@ -193,6 +313,8 @@ int main(int argc, char **argv)
             ee_path = argv[++i];
         else if (!strcmp(argv[i], "--speed") && i + 1 < argc)
             speed = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--log") && i + 1 < argc)
+            log_level = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--freq") && i + 1 < argc)
             freq = atof(argv[++i]);
         else if (argv[i][0] != '-' && !elf)
@@ -231,11 +353,22 @@ int main(int argc, char **argv)
     avr_load_firmware(avr, &fw.f);
     avr->frequency = (uint32_t)freq;
     avr->sleep = rt_sleep;
-    avr->log = 0;
+    avr->log = log_level; /* simavr's own log (stderr/stdout): --log 3 to debug */
     ee_io(0);
 
-    uart_pty_init(avr, &pty);
-    uart_pty_connect(&pty, '0');
+    if (pty_open() < 0) {
+        dup2(saved_stdout, 1);
+        fprintf(stderr, "band_sim: openpty failed: %s\n", strerror(errno));
+        return 2;
+    }
+    {
+        uint32_t f = 0;
+        avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &f);
+        f &= ~AVR_UART_FLAG_STDIO; /* binary frames, not console text */
+        avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
+    }
+    uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    uart0 = find_uart0();
     fflush(stdout);
     dup2(saved_stdout, 1);
     close(saved_stdout);
@@ -250,12 +383,17 @@ int main(int argc, char **argv)
     watch_pin('D', 3, 1);
     watch_pin('B', 0, 2);
     watch_pin('B', 1, 3);
-    /* simavr 1.6 does not model pull-ups: drive the button line from outside. */
-    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2), button ? 0 : 1);
+    /* The button as an external pull on PD2: simavr lets the firmware's internal pull-up
+     * override a plain IRQ, but not an "external" level. */
+    {
+        avr_ioport_external_t ext = {.name = 'D', .mask = 1 << 2, .value = button ? 0 : 1 << 2};
+        avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('D'), &ext);
+        avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2), button ? 0 : 1);
+    }
     core_reset = avr->reset;
     avr->reset = on_reset;
 
-    printf("{\"pty\": \"%s\", \"button\": %d, \"freq\": %.0f}\n", pty.pty.slavename, button, freq);
+    printf("{\"pty\": \"%s\", \"button\": %d, \"freq\": %.0f}\n", pty_name, button, freq);
     fflush(stdout);
 
     clock_gettime(CLOCK_MONOTONIC, &wall0);
@@ -281,7 +419,12 @@ int main(int argc, char **argv)
         }
     }
     ee_io(1);
-    emit("\"ev\": \"exit\"");
-    /* No uart_pty_stop(): it prints on stdout; exiting ends its thread anyway. */
+    {
+        char buf[96];
+        snprintf(buf, sizeof buf, "\"ev\": \"exit\", \"awake\": %.4f",
+                 avr->cycle ? 1.0 - (double)slept_cycles / (double)avr->cycle : 0.0);
+        emit(buf); /* awake: fraction of cycles the AVR was not sleeping */
+    }
+    pty_flush_out();
     return rc;
 }

@@ -1,0 +1,375 @@
+"""End to end: the firmware ELF running in simavr, driven through its pseudo-terminal."""
+
+from __future__ import annotations
+
+import os
+import struct
+import threading
+import time
+
+import pytest
+import serial
+from cobs import cobs
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from device._protocol import (
+    ZERO_KEY,
+    AckBody,
+    FrameDecoder,
+    Packet,
+    build_packet,
+    crc16,
+    encode_frame,
+    frame_packet,
+)
+from device._simavr import SimulatedBand, build, missing_tools, write_paired_eeprom
+
+KEY = bytes(range(0x40, 0x60))
+GOAL, CLEAR, PING, TEST, PAIR = 0x01, 0x02, 0x03, 0x04, 0x10
+
+
+def _in_ci() -> bool:
+    return os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _built():
+    missing = missing_tools()
+    if missing:
+        msg = f"simulated band needs {', '.join(missing)} (run .ci/install-sysdeps.sh)"
+        if _in_ci():
+            pytest.fail(msg)
+        pytest.skip(msg)
+    build(9600)
+    build(115200)
+
+
+class Host:
+    """A raw host on the band's pty: sends frames, decodes every ACK in a reader thread."""
+
+    def __init__(self, port: str, key: bytes, baud: int = 9600) -> None:
+        self.ser = serial.Serial(port, baud, timeout=0.02)
+        self.decoder = FrameDecoder(key)
+        self.acks: list[tuple[Packet, AckBody]] = []
+        self.bad = 0
+        self._cond = threading.Condition()
+        self._stop = False
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop:
+            try:
+                data = self.ser.read(256)
+            except (serial.SerialException, OSError):
+                return
+            for item in self.decoder.feed(data):
+                with self._cond:
+                    if isinstance(item, Packet):
+                        self.acks.append((item, AckBody.unpack(item.body)))
+                    else:
+                        self.bad += 1
+                    self._cond.notify_all()
+
+    def send(self, wire: bytes) -> None:
+        self.ser.write(wire)
+        self.ser.flush()
+
+    def wait_acks(self, n: int, timeout: float = 1.5) -> list[tuple[Packet, AckBody]]:
+        """Waits for n more ACKs than seen at the last call; returns those."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            start = getattr(self, "_seen", 0)
+            while len(self.acks) < start + n and time.monotonic() < deadline:
+                self._cond.wait(deadline - time.monotonic())
+            got = self.acks[start: start + n]
+            self._seen = start + len(got)
+            return got
+
+    def exchange(self, wire: bytes, timeout: float = 1.5) -> tuple[Packet, AckBody]:
+        """Sends one frame and returns the ACK that answers its seq (stale ACKs are skipped)."""
+        seq = struct.unpack_from("<I", cobs.decode(wire[:-1]), 2)[0]
+        deadline = time.monotonic() + timeout
+        self.send(wire)
+        while True:
+            got = self.wait_acks(1, max(0.0, deadline - time.monotonic()))
+            if not got:
+                raise AssertionError(f"no ACK for seq {seq}: {wire.hex()}")
+            if got[0][1].acked_seq == seq:
+                return got[0]
+
+    def close(self) -> None:
+        self._stop = True
+        self._thread.join(timeout=2)
+        self.ser.close()
+
+
+def goal(seq: int, did: int = 7, key: bytes = KEY, **kw) -> bytes:
+    return encode_frame(GOAL, seq, struct.pack("<IIh", did, 1234, 56), key, **kw)
+
+
+def frame(ftype: int, seq: int, body: bytes = b"", key: bytes = KEY) -> bytes:
+    return encode_frame(ftype, seq, body, key)
+
+
+def rising(band: SimulatedBand, pin: str) -> list:
+    return [e for e in band.pin_events(pin) if e.value == 1]
+
+
+@pytest.fixture
+def paired(tmp_path):
+    ee = tmp_path / "eeprom.bin"
+    write_paired_eeprom(ee, KEY)
+    with SimulatedBand(eeprom=ee, build_first=False) as band:
+        host = Host(band.port, KEY)
+        try:
+            yield band, host
+        finally:
+            host.close()
+
+
+def test_pairing_needs_the_button_and_survives_power_cycle(tmp_path):
+    ee = tmp_path / "eeprom.bin"
+    with SimulatedBand(eeprom=ee, build_first=False) as band:
+        host = Host(band.port, ZERO_KEY)  # a fresh band tags with the all-zero key
+        _, ack = host.exchange(frame(PAIR, 1, KEY, ZERO_KEY))
+        assert ack.status == 5 and ack.acked_seq == 1
+        host.close()
+
+        band.power_cycle(button=True)
+        host = Host(band.port, KEY)
+        pkt, ack = host.exchange(frame(PAIR, 2, KEY, ZERO_KEY))
+        assert (ack.status, ack.acked_seq, ack.band_high_water) == (0, 2, 2)
+        seen = pkt.seq
+        pkt, ack = host.exchange(goal(3))
+        assert ack.status == 0 and pkt.seq > seen
+        assert band.wait_for(lambda e: e.pin == "PB5" and e.value == 1, 1.0)
+        _, ack = host.exchange(goal(4, key=ZERO_KEY))  # the old key no longer works
+        assert ack.status == 1
+        host.close()
+        seen = pkt.seq
+
+        band.power_cycle(button=False)  # key and counters come back from EEPROM
+        host = Host(band.port, KEY)
+        pkt, ack = host.exchange(frame(PING, 4))
+        assert ack.status == 2 and ack.band_high_water >= 3 and pkt.seq > seen
+        pkt, ack = host.exchange(frame(PING, ack.band_high_water + 1))
+        assert ack.status == 0
+        _, ack = host.exchange(frame(PAIR, 10**6, bytes(32), ZERO_KEY))
+        assert ack.status == 5  # no button this time: the key stays
+        host.close()
+    assert not band.kinds("reset", run=2) and not band.kinds("crash", run=2)
+
+
+def test_goal_led_motor_ack_timing_and_retransmission(paired):
+    band, host = paired
+    host.exchange(frame(PING, 1))
+    g = goal(2)
+    pkt, ack = host.exchange(g)
+    assert (ack.status, ack.acked_seq, ack.band_high_water) == (0, 2, 2)
+    on = band.wait_for(lambda e: e.pin == "PB5" and e.value == 1, 1.0)
+    assert on is not None
+    rx = [e for e in band.kinds("rx_end") if e.cycle <= on.cycle][-1]
+    tx = [e for e in band.kinds("tx_start") if e.cycle >= rx.cycle][0]
+    motor_on = rising(band, "PD3")[0]
+    # Budget: last byte of the GOAL to LED on and to the ACK's first byte, simulated time.
+    assert on.t_ms - rx.t_ms <= 10.0
+    assert motor_on.t_ms - rx.t_ms <= 10.0
+    assert tx.t_ms - rx.t_ms <= 10.0
+
+    time.sleep(1.0)
+    pkt2, ack2 = host.exchange(g)  # the same bytes again: re-ACKed, not acted on
+    assert (ack2.status, ack2.acked_seq) == (0, 2) and pkt2.seq > pkt.seq
+    off = band.wait_for(lambda e: e.pin == "PB5" and e.value == 0, 4.0)
+    assert off is not None
+    assert off.t_ms - on.t_ms == pytest.approx(3000, abs=3)  # not restarted by the retry
+    time.sleep(0.1)
+    motor = [e for e in band.pin_events("PD3")]
+    ups = [e.t_ms - on.t_ms for e in motor if e.value == 1]
+    downs = [e.t_ms - on.t_ms for e in motor if e.value == 0]
+    assert len(ups) == 5 and len(downs) == 5
+    for k in range(5):
+        assert ups[k] == pytest.approx(600 * k, abs=3)
+        assert downs[k] == pytest.approx(600 * k + 400, abs=3)
+    assert len(rising(band, "PB5")) == 1
+
+
+def test_clear_and_test_pattern(paired):
+    band, host = paired
+    host.exchange(goal(1))
+    assert band.wait_for(lambda e: e.pin == "PB5" and e.value == 1, 1.0)
+    time.sleep(0.2)
+    _, ack = host.exchange(frame(CLEAR, 2, struct.pack("<I", 7)))
+    assert ack.status == 0
+    off = band.wait_for(lambda e: e.pin == "PB5" and e.value == 0, 1.0)
+    rx = [e for e in band.kinds("rx_end") if e.cycle <= off.cycle][-1]
+    assert off.t_ms - rx.t_ms <= 10.0
+    assert band.pin_events("PD3")[-1].value == 0
+
+    before = {p: len(rising(band, p)) for p in ("PB5", "PD3", "PB0")}
+    _, ack = host.exchange(frame(TEST, 3, b"\x03"))  # goal LED and motor only
+    assert ack.status == 0
+    time.sleep(1.2)
+    ups = {p: rising(band, p)[before[p]:] for p in ("PB5", "PD3", "PB0")}
+    assert len(ups["PB5"]) == 3 and len(ups["PD3"]) == 3 and not ups["PB0"]
+    gaps = [b.t_ms - a.t_ms for a, b in zip(ups["PB5"], ups["PB5"][1:], strict=False)]
+    assert gaps == [pytest.approx(300, abs=2)] * 2
+    _, ack = host.exchange(frame(TEST, 4, b"\x00"))  # pattern 0 means all three
+    assert ack.status == 0
+    time.sleep(1.1)
+    assert len(rising(band, "PB0")) - before["PB0"] == 3
+
+
+def test_replay_refused_after_band_power_cycle_and_host_restart(tmp_path):
+    from device._link import BandLink
+
+    ee, state, link_path = tmp_path / "ee.bin", tmp_path / "host", tmp_path / "band.tty"
+    write_paired_eeprom(ee, KEY)
+    body = struct.pack("<IIh", 11, 0, 0)
+    with SimulatedBand(eeprom=ee, build_first=False, link=link_path) as band:
+        with BandLink(str(link_path), KEY, state_dir=state, ping_interval=None) as link:
+            d = link.goal(11)
+            assert d.ok
+            recorded = frame_packet(build_packet(GOAL, d.seq, body, KEY))  # what went out
+            assert link.clear(11).ok
+        assert len(rising(band, "PB5")) == 1
+
+        def replay_refused(run: int) -> None:
+            host = Host(band.port, KEY)
+            try:
+                _, ack = host.exchange(recorded)
+                assert ack.status == 2 and ack.acked_seq == d.seq
+            finally:
+                host.close()
+            time.sleep(0.1)
+            assert not rising(band, "PB5") if run else len(rising(band, "PB5")) == 1
+
+        replay_refused(0)
+        band.power_cycle()
+        replay_refused(1)
+        # host restart: a new link on the same state dir goes on from its persisted seq
+        with BandLink(str(link_path), KEY, state_dir=state, ping_interval=None) as link:
+            d2 = link.goal(12)
+            assert d2.ok and d2.seq > d.seq
+            assert band.wait_for(lambda e: e.pin == "PB5" and e.value == 1 and e.run == 1, 1.0)
+            assert link.clear(12).ok
+        host = Host(band.port, KEY)
+        _, ack = host.exchange(recorded)
+        assert ack.status == 2
+        host.close()
+        assert len(rising(band, "PB5")) == 1
+
+
+def test_forged_wrong_key_and_flipped_bits_do_nothing(paired):
+    band, host = paired
+    _, ack = host.exchange(goal(5, key=bytes(32)))
+    assert ack.status == 1
+    _, ack = host.exchange(goal(6, key=KEY, tag_key=os.urandom(32)))  # forged tag
+    assert ack.status == 1
+    signed = bytearray(build_packet(GOAL, 7, struct.pack("<IIh", 1, 2, 3), KEY))
+    signed[-3] ^= 0xFF  # tag byte changed, CRC recomputed: a forger without the key
+    signed[-2:] = crc16(bytes(signed[:-2])).to_bytes(2, "big")
+    _, ack = host.exchange(frame_packet(bytes(signed)))
+    assert ack.status == 1
+    good = build_packet(GOAL, 8, struct.pack("<IIh", 1, 2, 3), KEY)
+    for bit in range(0, len(good) * 8, 13):  # a bit flipped anywhere: CRC drops it silently
+        bad = bytearray(good)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        host.send(frame_packet(bytes(bad)))
+    assert host.wait_acks(1, timeout=0.8) == []
+    assert not band.pin_events("PB5") and not band.pin_events("PD3")
+    _, ack = host.exchange(frame_packet(good))  # the band is fine and takes the real one
+    assert ack.status == 0
+    assert band.wait_for(lambda e: e.pin == "PB5" and e.value == 1, 1.0)
+
+
+def test_link_led_blinks_on_silence(paired):
+    band, host = paired
+    assert band.wait_for(lambda e: e.pin == "PB0" and e.value == 0, 1.0)  # blinking at boot
+    boot = band.pin_events("PB0")
+    assert boot[1].t_ms - boot[0].t_ms == pytest.approx(250, abs=2)
+    host.exchange(frame(PING, 1))
+    rx = band.kinds("rx_end")[-1]
+    time.sleep(0.3)
+    n = len(band.pin_events("PB0"))
+    assert band.pin_events("PB0")[-1].value == 0  # valid frame: off
+    on = band.wait_for(lambda e: e.pin == "PB0" and e.value == 1 and e.t_ms > rx.t_ms, 4.0)
+    assert on is not None
+    assert on.t_ms - rx.t_ms == pytest.approx(3000, abs=15)
+    assert len([e for e in band.pin_events("PB0")[n:] if e.t_ms < on.t_ms]) == 0
+    assert band.wait_for(lambda e: e.pin == "PB0" and e.value == 0 and e.t_ms > on.t_ms, 1.0)
+
+
+def test_link_recovers_through_faulty_relay(paired, tmp_path):
+    from device._link import BandLink
+    from device._relay import Faults, Relay
+
+    band, host = paired
+    host.close()  # the relay is the only client of the band's pty now
+    faults = Faults(drop=0.2, corrupt=0.05, delay=0.1, duplicate=0.15, delay_s=0.05)
+    with Relay(band.port, to_band=faults, to_host=faults, seed=4) as relay:
+        with BandLink(relay.path, KEY, state_dir=tmp_path / "h", ping_interval=None) as link:
+            for i in range(6):
+                assert link.goal(100 + i).ok
+                assert link.clear(100 + i).ok
+        stats = relay.stats
+    assert stats["to_band"].dropped + stats["to_host"].dropped > 0
+    assert stats["to_band"].duplicated + stats["to_host"].duplicated > 0
+    time.sleep(0.1)
+    assert len(rising(band, "PB5")) == 6  # each goal acted on exactly once
+
+
+_garbage = st.binary(min_size=0, max_size=70).map(lambda b: b + b"\x00")
+_tagless = st.builds(
+    lambda t, seq, body, tag: frame_packet(
+        (lambda s: s + crc16(s).to_bytes(2, "big"))(bytes([1, t]) + struct.pack("<I", seq)
+                                                     + body + tag)),
+    st.sampled_from([GOAL, CLEAR, PING, TEST, PAIR, 0x81, 0x00, 0x42]),
+    st.integers(0, 2**32 - 1), st.binary(max_size=40), st.binary(min_size=16, max_size=16))
+_flipped = st.builds(
+    lambda seq, bit: (lambda p: frame_packet(p[: bit // 8] + bytes([p[bit // 8] ^ (1 << bit % 8)])
+                                             + p[bit // 8 + 1:]))(
+        build_packet(GOAL, seq, bytes(10), KEY)),
+    st.integers(1000, 2**32 - 1), st.integers(0, 34 * 8 - 1))
+_wrong_key = st.integers(1000, 2**32 - 1).map(lambda s: goal(s, key=bytes(32)))
+
+
+def test_random_streams_never_crash_or_act(tmp_path):
+    """Hypothesis streams of garbage, bad-tag, bit-flipped and wrong-key frames at 115200 baud,
+    faster than the band can check them (so its receive ring overflows too)."""
+    ee = tmp_path / "ee.bin"
+    write_paired_eeprom(ee, KEY)
+    sent = {"frames": 0, "bytes": 0, "zeros": 0}
+    # 4x real time: simulated time is what the firmware sees; no host wall-clock timers here.
+    with SimulatedBand(eeprom=ee, baud=115200, speed=4.0, build_first=False) as band:
+        host = Host(band.port, KEY, baud=115200)
+
+        @settings(max_examples=40, deadline=None, derandomize=True, database=None,
+                  suppress_health_check=list(HealthCheck))
+        @given(st.lists(st.one_of(_garbage, _tagless, _flipped, _wrong_key), min_size=30,
+                        max_size=80))
+        def stream(chunks):
+            data = b"".join(chunks)
+            host.send(data)
+            sent["frames"] += len(chunks)
+            sent["bytes"] += len(data)
+            sent["zeros"] += data.count(0)
+
+        stream()
+        # every delimiter has reached the UART: the stream is through
+        assert band.wait_for(lambda e: len(band.kinds("rx_end")) >= sent["zeros"], 60)
+        for attempt in range(3):  # a frame can still be lost in a full ring: retry
+            try:
+                pkt, ack = host.exchange(frame(PING, 999), timeout=1.0)
+                break
+            except AssertionError:
+                if attempt == 2:
+                    raise
+        assert ack.status == 0
+        checked = len(host.acks)
+        host.close()
+        assert sent["frames"] >= 2000, sent
+        assert checked > 300  # the band really verified (and refused) many of them
+        assert not band.pin_events("PB5") and not band.pin_events("PD3")
+        assert not band.kinds("reset") and not band.kinds("crash") and band.alive
