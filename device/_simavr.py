@@ -42,6 +42,11 @@ class Event:
     pin: str | None = None
     value: int | None = None
     run: int = 0  # which power-up of the band (0, 1, ... after power_cycle)
+    extra: tuple[tuple[str, object], ...] = ()  # other fields (exit: "awake", "stack")
+
+    def get(self, key: str, default: object = None) -> object:
+        """An extra field of the harness line (e.g. ``stack`` bytes on ``exit``)."""
+        return dict(self.extra).get(key, default)
 
 
 def missing_tools() -> list[str]:
@@ -186,7 +191,9 @@ class SimulatedBand:
             if "pin" in d:
                 ev = Event("pin", d["t_ms"], d["cyc"], d["pin"], d["v"], run)
             else:
-                ev = Event(d.get("ev", "?"), d.get("t_ms", 0.0), d.get("cyc", 0), run=run)
+                extra = tuple((k, v) for k, v in d.items() if k not in ("ev", "t_ms", "cyc"))
+                ev = Event(d.get("ev", "?"), d.get("t_ms", 0.0), d.get("cyc", 0), run=run,
+                           extra=extra)
             with self._cond:
                 self.events.append(ev)
                 self._cond.notify_all()

@@ -23,7 +23,14 @@ from device._protocol import (
     encode_frame,
     frame_packet,
 )
-from device._simavr import SimulatedBand, build, missing_tools, write_paired_eeprom
+from device._simavr import (
+    SimulatedBand,
+    build,
+    firmware_elf,
+    firmware_size,
+    missing_tools,
+    write_paired_eeprom,
+)
 
 KEY = bytes(range(0x40, 0x60))
 GOAL, CLEAR, PING, TEST, PAIR = 0x01, 0x02, 0x03, 0x04, 0x10
@@ -160,6 +167,36 @@ def test_pairing_needs_the_button_and_survives_power_cycle(tmp_path):
         assert ack.status == 5  # no button this time: the key stays
         host.close()
     assert not band.kinds("reset", run=2) and not band.kinds("crash", run=2)
+    # Budgets: flash <= 8 KB; static RAM plus the deepest stack seen (PAIR, GOAL) <= 1 KB.
+    size = firmware_size(firmware_elf())
+    stack = max(e.get("stack") for e in band.events if e.kind == "exit")
+    assert size["flash"] <= 8192
+    assert size["ram"] + stack <= 1024, (size, stack)
+
+
+def test_counters_reserved_in_blocks_across_power_cycles(tmp_path):
+    """High-water and band seq resume from their EEPROM reservation: seqs never reused, and
+    the record is written about once per 64 frames, not per frame."""
+    ee = tmp_path / "ee.bin"
+    write_paired_eeprom(ee, KEY)
+    with SimulatedBand(eeprom=ee, baud=115200, speed=4.0, build_first=False) as band:
+        host = Host(band.port, KEY, baud=115200)
+        n = 200
+        for seq in range(1, n + 1):
+            pkt, ack = host.exchange(frame(PING, seq))
+            assert ack.status == 0
+        last_band_seq = pkt.seq
+        host.close()
+        band.power_cycle()
+        host = Host(band.port, KEY, baud=115200)
+        pkt, ack = host.exchange(frame(PING, n + 1))
+        assert ack.status == 2 and n < ack.band_high_water <= n + 96
+        assert pkt.seq > last_band_seq  # the band's own seq never repeats either
+        _, ack = host.exchange(frame(PING, ack.band_high_water + 1))
+        assert ack.status == 0
+        host.close()
+    writes = [e.get("record_writes") for e in band.events if e.kind == "exit"]
+    assert 1 <= writes[0] <= 2 + n // 64, writes  # boot + one per 64 frames
 
 
 def test_goal_led_motor_ack_timing_and_retransmission(paired):

@@ -4,12 +4,19 @@
 #ifdef __AVR__
 #include <avr/pgmspace.h>
 #define SIGMA(r, i) pgm_read_byte(&sigma[r][i])
+#define IV(i) pgm_read_dword(&iv[i])
 #else
 #define PROGMEM
 #define SIGMA(r, i) (sigma[r][i])
+#define IV(i) (iv[i])
 #endif
 
-static const uint32_t iv[8] = {
+#if defined(__AVR__) || (defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__)
+#define B2S_LITTLE_ENDIAN 1
+#endif
+
+/* In flash on the AVR: RAM is the scarcer budget (1 KB for everything). */
+static const uint32_t iv[8] PROGMEM = {
     0x6A09E667UL, 0xBB67AE85UL, 0x3C6EF372UL, 0xA54FF53AUL,
     0x510E527FUL, 0x9B05688CUL, 0x1F83D9ABUL, 0x5BE0CD19UL,
 };
@@ -53,11 +60,13 @@ static inline uint32_t rotl1(uint32_t x) { return (x << 1) | (x >> 31); }
 #define ROTR12(x) rotr1(rotr1(rotr1(rotr1(ROTR8(x)))))
 #define ROTR7(x) rotl1(ROTR8(x))
 
+#ifndef B2S_LITTLE_ENDIAN
 static uint32_t load32(const uint8_t *p)
 {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
            ((uint32_t)p[3] << 24);
 }
+#endif
 
 /* The G mixing function on v[a], v[b], v[c], v[d] (RFC 7693 section 3.1), on locals so the
  * compiler keeps the four words in registers. */
@@ -97,18 +106,23 @@ static const uint8_t gidx[8][4] PROGMEM = {
 
 static void compress(blake2s_ctx *ctx, uint8_t last)
 {
-    uint32_t v[16], m[16];
+    uint32_t v[16];
     uint8_t i, r, g;
+#ifdef B2S_LITTLE_ENDIAN
+    const uint32_t *m = ctx->buf.w; /* no 64-byte copy on the stack */
+#else
+    uint32_t m[16];
+    for (i = 0; i < 16; i++)
+        m[i] = load32(&ctx->buf.b[4 * i]);
+#endif
     for (i = 0; i < 8; i++) {
         v[i] = ctx->h[i];
-        v[i + 8] = iv[i];
+        v[i + 8] = IV(i);
     }
     v[12] ^= ctx->t[0];
     v[13] ^= ctx->t[1];
     if (last)
         v[14] = ~v[14];
-    for (i = 0; i < 16; i++)
-        m[i] = load32(&ctx->buf[4 * i]);
     for (r = 0; r < 10; r++) {
         for (g = 0; g < 8; g++) {
             mix(v, GIDX(g, 0), GIDX(g, 1), GIDX(g, 2), GIDX(g, 3),
@@ -125,15 +139,16 @@ int blake2s_init(blake2s_ctx *ctx, uint8_t outlen, const void *key, uint8_t keyl
     if (outlen == 0 || outlen > 32 || keylen > 32)
         return -1;
     for (i = 0; i < 8; i++)
-        ctx->h[i] = iv[i];
+        ctx->h[i] = IV(i);
     /* Parameter block word 0: digest length, key length, fanout 1, depth 1. */
     ctx->h[0] ^= 0x01010000UL ^ ((uint32_t)keylen << 8) ^ outlen;
     ctx->t[0] = ctx->t[1] = 0;
     ctx->c = 0;
     ctx->outlen = outlen;
-    memset(ctx->buf, 0, sizeof ctx->buf);
+    memset(ctx->buf.b, 0, sizeof ctx->buf.b);
     if (keylen > 0) {
-        blake2s_update(ctx, key, keylen);
+        if (key)
+            memcpy(ctx->buf.b, key, keylen);
         ctx->c = 64; /* the key block is padded to a full block */
     }
     return 0;
@@ -156,7 +171,7 @@ void blake2s_update(blake2s_ctx *ctx, const void *in, size_t inlen)
     size_t i;
     for (i = 0; i < inlen; i++) {
         blake2s_flush_block(ctx);
-        ctx->buf[ctx->c++] = p[i];
+        ctx->buf.b[ctx->c++] = p[i];
     }
 }
 
@@ -168,7 +183,7 @@ void blake2s_final(blake2s_ctx *ctx, void *out)
     if (ctx->t[0] < ctx->c)
         ctx->t[1]++;
     while (ctx->c < 64)
-        ctx->buf[ctx->c++] = 0;
+        ctx->buf.b[ctx->c++] = 0;
     compress(ctx, 1);
     for (i = 0; i < ctx->outlen; i++)
         o[i] = (uint8_t)(ctx->h[i >> 2] >> (8 * (i & 3)));

@@ -7,12 +7,16 @@
 typedef struct {
     uint32_t h[8];
     uint32_t t[2];
-    uint8_t buf[64];
+    union {
+        uint8_t b[64];
+        uint32_t w[16]; /* read as message words in place on little-endian machines */
+    } buf;
     uint8_t c;      /* bytes in buf */
     uint8_t outlen; /* digest size */
 } blake2s_ctx;
 
-/* Returns 0, or -1 for outlen outside 1..32 or keylen over 32. */
+/* Returns 0, or -1 for outlen outside 1..32 or keylen over 32. key may be NULL with
+ * keylen > 0: an all-zero key of that length, without a zero buffer in RAM. */
 int blake2s_init(blake2s_ctx *ctx, uint8_t outlen, const void *key, uint8_t keylen);
 void blake2s_update(blake2s_ctx *ctx, const void *in, size_t inlen);
 void blake2s_final(blake2s_ctx *ctx, void *out);

@@ -15,6 +15,7 @@
 #ifndef BAUD
 #define BAUD 9600
 #endif
+#define BAUD_TOL 3 /* 115200 at 16 MHz is 2.1 % off (as the Uno's bootloader): fine for 8N1 */
 #include <util/setbaud.h>
 
 #define PIN_GOAL PB5
@@ -65,6 +66,18 @@ static uint8_t job_pos; /* 0 idle, else index + 1 of the next byte to write (A t
 static uint8_t goal_on, test_mask, link_seen;
 static uint32_t goal_t0, test_t0, link_t;
 
+/* Paints free RAM (end of .bss up to just below the stack top) with 0xAA before main, so the
+ * stack's deepest point can be read back (the simavr harness reports it as "stack").
+ * .init3: SP and the zero register are set up by then, and nothing is on the stack yet. */
+extern uint8_t __heap_start;
+void stack_paint(void) __attribute__((naked, used, section(".init3")));
+void stack_paint(void)
+{
+    uint8_t *p = &__heap_start;
+    while (p < (uint8_t *)(RAMEND - 15))
+        *p++ = 0xAA;
+}
+
 /* A watchdog reset leaves WDRF set and the watchdog running: stop it before main. */
 void wdt_init(void) __attribute__((naked, used, section(".init3")));
 void wdt_init(void)
@@ -104,13 +117,15 @@ static uint32_t now_ms(void)
     return t;
 }
 
-static void uart_send(const uint8_t *p, uint8_t n)
+static void uart_wait_idle(void)
 {
-    uint8_t i;
     while (UCSR0B & _BV(UDRIE0))
         wdt_reset(); /* previous ACK still going out */
-    for (i = 0; i < n; i++)
-        tx_buf[i] = p[i];
+}
+
+/* Sends the n bytes already in tx_buf. */
+static void uart_start(uint8_t n)
+{
     tx_pos = 0;
     tx_len = n;
     UCSR0B |= _BV(UDRIE0);
@@ -275,8 +290,6 @@ static void outputs(uint32_t now)
 
 static void handle_chunk(void)
 {
-    uint8_t wire[WIRE_MAX];
-    uint8_t n;
     uint32_t now;
     band_handle_chunk(&band, band.rx, band.rx_len, &res);
     if (res.dropped)
@@ -297,8 +310,9 @@ static void handle_chunk(void)
         test_t0 = now;
     }
     outputs(now); /* LED and motor on before the ACK is even built */
-    n = band_build_ack(&band, &res, wire);
-    uart_send(wire, n);
+    uart_wait_idle();
+    /* Built straight into the transmit buffer: no second 36-byte copy on the stack. */
+    uart_start(band_build_ack(&band, &res, (uint8_t *)tx_buf));
 }
 
 int main(void)

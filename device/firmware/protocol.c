@@ -14,8 +14,6 @@
 #define MAC_END() ((void)0)
 #endif
 
-static const uint8_t zero_key[KEY_LEN] = {0};
-
 static uint32_t get32(const uint8_t *p)
 {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
@@ -30,9 +28,12 @@ static void put32(uint8_t *p, uint32_t v)
     p[3] = (uint8_t)(v >> 24);
 }
 
+/* key NULL: the all-zero key (PAIR frames), without 32 zero bytes in RAM. */
 static void tag_with_key(const uint8_t *key, const uint8_t *msg, uint8_t len, uint8_t *tag)
 {
+    MAC_BEGIN();
     blake2s(tag, TAG_LEN, key, KEY_LEN, msg, len);
+    MAC_END();
 }
 
 /* Tag with the band's key from the cached post-key-block state: one compression per MAC. */
@@ -62,7 +63,10 @@ static uint8_t tag_equal(const uint8_t *a, const uint8_t *b)
 void band_set_key(band_t *b, const uint8_t *key)
 {
     blake2s_ctx ctx;
-    memcpy(b->key, key, KEY_LEN);
+    if (key)
+        memcpy(b->key, key, KEY_LEN);
+    else
+        memset(b->key, 0, KEY_LEN);
     blake2s_init(&ctx, TAG_LEN, key, KEY_LEN);
     blake2s_flush_block(&ctx);
     memcpy(b->kh, ctx.h, sizeof b->kh);
@@ -72,7 +76,7 @@ void band_init(band_t *b, const uint8_t *key, uint32_t high_water, uint32_t tx_s
                uint8_t pairing)
 {
     memset(b, 0, sizeof *b);
-    band_set_key(b, key ? key : zero_key);
+    band_set_key(b, key);
     b->high_water = high_water;
     b->tx_seq = tx_seq;
     b->pairing = pairing;
@@ -116,15 +120,17 @@ static uint8_t body_len_ok(uint8_t type, uint8_t n)
     }
 }
 
-void band_handle_chunk(band_t *b, const uint8_t *chunk, uint8_t len, band_result_t *res)
+void band_handle_chunk(band_t *b, uint8_t *chunk, uint8_t len, band_result_t *res)
 {
     uint8_t tag[TAG_LEN];
     int n;
     uint8_t mlen;
-    memset(res, 0, offsetof(band_result_t, pkt));
+    memset(res, 0, sizeof *res);
     res->dropped = 1;
-    /* Step 1: framing, length and CRC failures are silent. */
-    n = cobs_decode(chunk, len, res->pkt, PKT_MAX);
+    res->pkt = chunk;
+    /* Step 1: framing, length and CRC failures are silent. In-place decoding is safe: COBS
+     * output never overtakes its input. */
+    n = cobs_decode(chunk, len, chunk, PKT_MAX);
     if (n < PKT_MIN)
         return;
     mlen = (uint8_t)(n - TAG_LEN - 2);
@@ -142,7 +148,7 @@ void band_handle_chunk(band_t *b, const uint8_t *chunk, uint8_t len, band_result
     }
     /* Step 3: PAIR is tagged with the all-zero key, everything else with the band's key. */
     if (res->type == T_PAIR)
-        tag_with_key(zero_key, res->pkt, mlen, tag);
+        tag_with_key(NULL, res->pkt, mlen, tag);
     else
         tag_cached(b, res->pkt, mlen, tag);
     if (!tag_equal(tag, &res->pkt[mlen])) {
@@ -169,8 +175,7 @@ void band_handle_chunk(band_t *b, const uint8_t *chunk, uint8_t len, band_result
             b->store_key(&res->pkt[PKT_HDR], res->seq);
         band_set_key(b, &res->pkt[PKT_HDR]);
         b->high_water = res->seq;
-        memcpy(b->last, res->pkt, (size_t)n);
-        b->last_len = (uint8_t)n;
+        b->last_len = 0; /* nothing equals a PAIR: a GOAL at this seq is a replay */
         res->status = ST_OK;
         res->action = ACT_PAIR;
         res->valid = 1;
@@ -189,6 +194,7 @@ void band_handle_chunk(band_t *b, const uint8_t *chunk, uint8_t len, band_result
     if (b->reserve_hw)
         b->reserve_hw(res->seq);
     b->high_water = res->seq;
+    /* Every non-PAIR packet of a valid body length fits in LAST_MAX. */
     memcpy(b->last, res->pkt, (size_t)n);
     b->last_len = (uint8_t)n;
     res->status = ST_OK;
@@ -210,7 +216,7 @@ uint8_t proto_build_packet(uint8_t type, uint32_t seq, const uint8_t *body, uint
     put32(&pkt[2], seq);
     if (body_len)
         memcpy(&pkt[PKT_HDR], body, body_len);
-    tag_with_key(key ? key : zero_key, pkt, mlen, &pkt[mlen]);
+    tag_with_key(key, pkt, mlen, &pkt[mlen]);
     crc = crc16_ccitt_false(pkt, (size_t)mlen + TAG_LEN);
     pkt[mlen + TAG_LEN] = (uint8_t)(crc >> 8);
     pkt[mlen + TAG_LEN + 1] = (uint8_t)crc;
@@ -247,7 +253,7 @@ int proto_parse_frame(const uint8_t *chunk, uint8_t len, const uint8_t *key, uin
     *seq = get32(&pkt[2]);
     *body_len = (uint8_t)(mlen - PKT_HDR);
     memcpy(body, &pkt[PKT_HDR], *body_len);
-    tag_with_key(key ? key : zero_key, pkt, mlen, tag);
+    tag_with_key(key, pkt, mlen, tag);
     return tag_equal(tag, &pkt[mlen]) ? 0 : 1;
 }
 

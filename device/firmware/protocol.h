@@ -22,6 +22,7 @@
 #define ACK_BODY 9
 #define ACK_PKT_LEN (PKT_HDR + ACK_BODY + TAG_LEN + 2)
 #define WIRE_MAX (PKT_MAX + PKT_MAX / 254 + 2)
+#define LAST_MAX 40 /* largest packet the replay check keeps (GOAL: 34; PAIR is not kept) */
 
 enum { ST_OK = 0, ST_BAD_TAG, ST_REPLAY, ST_UNKNOWN_TYPE, ST_MALFORMED, ST_NOT_PAIRING };
 enum { ACT_NONE = 0, ACT_GOAL, ACT_CLEAR, ACT_PING, ACT_TEST, ACT_PAIR };
@@ -36,7 +37,7 @@ typedef struct {
     uint8_t type;
     uint32_t seq;
     uint8_t body_len;
-    uint8_t pkt[PKT_MAX]; /* decoded packet; the body starts at pkt + PKT_HDR */
+    const uint8_t *pkt; /* decoded packet (in the chunk's buffer); body at pkt + PKT_HDR */
 } band_result_t;
 
 struct band {
@@ -44,7 +45,7 @@ struct band {
     uint32_t kh[8];          /* BLAKE2s state after the key block, cached per key */
     uint32_t high_water;
     uint32_t tx_seq;         /* seq of the last ACK sent */
-    uint8_t last[PKT_MAX];   /* last accepted packet, for retransmission detection */
+    uint8_t last[LAST_MAX];  /* last accepted packet, for retransmission detection */
     uint8_t last_len;
     uint8_t pairing;         /* pairing button held at power-up */
     uint8_t rx[RX_CHUNK_MAX];
@@ -57,6 +58,7 @@ struct band {
     void (*store_key)(const uint8_t *key, uint32_t high_water);
 };
 
+/* key NULL: the all-zero key (an unpaired band). */
 void band_init(band_t *b, const uint8_t *key, uint32_t high_water, uint32_t tx_seq,
                uint8_t pairing);
 void band_set_key(band_t *b, const uint8_t *key);
@@ -64,8 +66,9 @@ void band_set_key(band_t *b, const uint8_t *key);
  * (then call band_handle_chunk and band_rx_clear). */
 int band_rx_byte(band_t *b, uint8_t byte);
 void band_rx_clear(band_t *b);
-/* Runs the contract's steps 1-6 on one 0x00-delimited chunk (without the delimiter). */
-void band_handle_chunk(band_t *b, const uint8_t *chunk, uint8_t len, band_result_t *res);
+/* Runs the contract's steps 1-6 on one 0x00-delimited chunk (without the delimiter).
+ * The chunk is COBS-decoded in place (saves 64 bytes of RAM) and res->pkt points into it. */
+void band_handle_chunk(band_t *b, uint8_t *chunk, uint8_t len, band_result_t *res);
 /* Builds the ACK for res into wire (WIRE_MAX bytes, 0x00 included); returns its length,
  * 0 when res was dropped. Advances the band's transmit counter. */
 uint8_t band_build_ack(band_t *b, const band_result_t *res, uint8_t *wire);

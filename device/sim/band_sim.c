@@ -212,6 +212,8 @@ static void on_reset(avr_t *a)
         core_reset(a);
 }
 
+static void count_record_writes(void);
+
 static double wall_now(void)
 {
     struct timespec t;
@@ -238,11 +240,47 @@ static void pace(avr_cycle_count_t cycle)
         return; /* behind real time: no syscall per wake-up, at most one per 0.2 ms */
     }
     last_io = now;
+    count_record_writes();
     byte_cycles(); /* keeps simavr's per-byte time right once the firmware set the baud */
     pty_poll_in();
 }
 
 static avr_cycle_count_t slept_cycles;
+static unsigned heap_start;
+static unsigned rec_writes; /* updates of the firmware's counter record A (EEPROM 0x40..0x49) */
+static uint8_t rec_shadow[10];
+
+static uint16_t crc_ccitt(const uint8_t *p, unsigned n)
+{
+    uint16_t crc = 0xFFFF;
+    while (n--) {
+        crc ^= (uint16_t)(*p++) << 8;
+        for (int b = 0; b < 8; b++)
+            crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    }
+    return crc;
+}
+
+/* Counts completed records (valid CRC, new content), not the bytes of one being written. */
+static void count_record_writes(void)
+{
+    avr_eeprom_desc_t d = {.ee = NULL, .offset = 0x40, .size = sizeof rec_shadow};
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (d.ee && memcmp(d.ee, rec_shadow, sizeof rec_shadow) &&
+        crc_ccitt(d.ee, 8) == ((d.ee[8] << 8) | d.ee[9])) {
+        memcpy(rec_shadow, d.ee, sizeof rec_shadow);
+        rec_writes++;
+    }
+}
+
+/* Deepest stack use: the firmware paints free RAM with 0xAA at boot (main.c, stack_paint). */
+static unsigned stack_used(void)
+{
+    unsigned a, top = avr->ramend;
+    for (a = heap_start; a <= top && avr->data[a] == 0xAA; a++)
+        ;
+    return top + 1 - a;
+}
 
 static void rt_sleep(avr_t *a, avr_cycle_count_t how_long)
 {
@@ -351,10 +389,12 @@ int main(int argc, char **argv)
     avr_init(avr);
     avr->frequency = (uint32_t)freq;
     avr_load_firmware(avr, &fw.f);
+    heap_start = 0x100 + fw.f.datasize + fw.f.bsssize; /* ATmega328P SRAM starts at 0x100 */
     avr->frequency = (uint32_t)freq;
     avr->sleep = rt_sleep;
     avr->log = log_level; /* simavr's own log (stderr/stdout): --log 3 to debug */
     ee_io(0);
+    memcpy(rec_shadow, ee_saved + 0x40, sizeof rec_shadow);
 
     if (pty_open() < 0) {
         dup2(saved_stdout, 1);
@@ -420,9 +460,11 @@ int main(int argc, char **argv)
     }
     ee_io(1);
     {
-        char buf[96];
-        snprintf(buf, sizeof buf, "\"ev\": \"exit\", \"awake\": %.4f",
-                 avr->cycle ? 1.0 - (double)slept_cycles / (double)avr->cycle : 0.0);
+        char buf[160];
+        snprintf(buf, sizeof buf,
+                 "\"ev\": \"exit\", \"awake\": %.4f, \"stack\": %u, \"record_writes\": %u",
+                 avr->cycle ? 1.0 - (double)slept_cycles / (double)avr->cycle : 0.0,
+                 stack_used(), rec_writes);
         emit(buf); /* awake: fraction of cycles the AVR was not sleeping */
     }
     pty_flush_out();
