@@ -223,6 +223,9 @@ def make_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     _simulate_parser(sub)
+    from ._solve_cli import register as _register_solve
+
+    _register_solve(sub)
     try:
         from device import _cli as band_cli
     except ImportError:  # the band commands are optional at runtime
@@ -253,6 +256,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         configure_jax()
         if args.command == "simulate":
             return run_simulate(args)
+        if args.command in ("solve", "reproduce"):
+            from ._solve_cli import run as _run_solve
+
+            return _run_solve(args)
         parser.error(f"unknown command {args.command!r}")
     except (CliError, ValueError) as exc:
         print(f"kickopt {args.command}: error: {exc}", file=sys.stderr)

@@ -1,0 +1,227 @@
+"""``kickopt solve`` and ``kickopt reproduce``: the inverse problem at the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+from ._cli import (CliError, _finite, add_scenario_arguments, build_integrator, build_model,
+                   build_scenario, check_plot_path, check_range)
+
+EXIT_UNREACHABLE = 3
+PENALTIES = ("penalty", "futsal-penalty", "futsal-second-penalty")
+
+
+def _noise(text: str) -> dict[str, float]:
+    out = {}
+    for item in text.split(","):
+        key, _, value = item.partition("=")
+        key = key.strip()
+        if key not in ("speed", "elevation", "azimuth", "spin") or not value:
+            raise argparse.ArgumentTypeError(
+                f"--noise {text!r}: use speed=S,elevation=S,azimuth=S,spin=S")
+        out[key] = _finite(value)
+        if out[key] < 0:
+            raise argparse.ArgumentTypeError(f"--noise {key}: must be >= 0")
+    return out
+
+
+def register(sub) -> None:
+    """Add ``solve`` and ``reproduce`` to the ``kickopt`` sub-command parsers."""
+    from ._solve import PARAMETERS
+
+    p = sub.add_parser("solve", help="find the kick that puts the ball on a target",
+                       description="Find the kick whose goal-line crossing is the target.")
+    add_scenario_arguments(p)
+    p.add_argument("--target", default="top-corner",
+                   help="top-corner, near-top-corner, top-left, top-right, bottom-left, "
+                        "bottom-right, centre, band, or X,Z in metres")
+    for name, unit in (("speed", "M/S"), ("elevation", "DEG"), ("azimuth", "DEG"),
+                       ("sidespin", "REV/S"), ("topspin", "REV/S")):
+        p.add_argument(f"--{name}", type=_finite, default=None, metavar=unit,
+                       help=f"fix the {name} (else searched when free)")
+    p.add_argument("--free", default=None, metavar="LIST",
+                   help=f"searched parameters, comma-separated from {','.join(PARAMETERS)}")
+    p.add_argument("--max-speed", type=_finite, default=40.0, metavar="M/S")
+    p.add_argument("--min-speed", type=_finite, default=5.0, metavar="M/S")
+    p.add_argument("--max-spin", type=_finite, default=15.0, metavar="REV/S")
+    p.add_argument("--prefer", choices=("effort", "robust"), default="effort")
+    p.add_argument("--noise", type=_noise, default={}, metavar="K=S,...",
+                   help="execution noise: speed (m/s), elevation, azimuth (deg), spin (rev/s)")
+    p.add_argument("--clearance", type=_finite, default=0.05, metavar="M",
+                   help="inset of named corners and the gap over a wall, m")
+    p.add_argument("--starts", type=int, default=8, help="multi-start batch size")
+    p.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", default=None)
+
+    r = sub.add_parser("reproduce", help="audit a seed paper's claims",
+                       description="Side-by-side tables of a seed paper's claims.")
+    r.add_argument("paper", choices=("corner-2019", "futsal-penalty"))
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _free_and_fixed(args):
+    from ._solve import PARAMETERS
+
+    defaults = {"speed": 20.0 if args.scenario in PENALTIES else 25.0, "elevation": 20.0,
+                "azimuth": 0.0, "sidespin": 0.0, "topspin": 0.0}
+    given = {n: getattr(args, n) for n in PARAMETERS if getattr(args, n) is not None}
+    if args.free is not None:
+        free = tuple(s.strip() for s in args.free.split(",") if s.strip())
+        bad = [n for n in free if n not in PARAMETERS]
+        if bad or not free:
+            raise CliError(f"--free {args.free!r}: choose from {','.join(PARAMETERS)}")
+        both = [n for n in free if n in given]
+        if both:
+            raise CliError(f"--{both[0]} fixes a parameter that --free also lists")
+    elif args.scenario in PENALTIES:
+        free = tuple(n for n in ("elevation", "azimuth") if n not in given)
+    else:
+        free = tuple(n for n in ("speed", "elevation", "azimuth", "sidespin") if n not in given)
+    if not free:
+        raise CliError("nothing to search: every parameter is fixed (use --free)")
+    values = {**defaults, **given}
+    return free, values
+
+
+def run_solve(args: argparse.Namespace) -> int:
+    """``kickopt solve``."""
+    check_plot_path(args.plot)
+    check_range("--max-speed", args.max_speed, 1.0, 60.0, unit="m/s")
+    check_range("--min-speed", args.min_speed, 0.5, args.max_speed, open_hi=True, unit="m/s")
+    check_range("--max-spin", args.max_spin, 0.0, 50.0, open_lo=True, unit="rev/s")
+    check_range("--clearance", args.clearance, 0.0, 1.0, unit="m")
+    check_range("--starts", args.starts, 1, 64)
+    free, values = _free_and_fixed(args)
+    if args.speed is not None:
+        check_range("--speed", args.speed, 0.0, 60.0, open_lo=True, unit="m/s")
+    scenario = build_scenario(args)
+    model = build_model(args, scenario)
+    integrator = build_integrator(args)
+
+    from ._flight import simulate
+    from ._kick import Kick
+    from ._outcome import Outcome
+    from ._solve import Noise, default_bounds, p_goal, solve, tolerances
+    from ._targets import resolve_target
+
+    target = resolve_target(args.target, scenario, args.clearance, args.side)
+    n = args.noise
+    noise = Noise(n.get("speed", 1.0), math.radians(n.get("elevation", 1.0)),
+                  math.radians(n.get("azimuth", 1.0)), 2 * math.pi * n.get("spin", 1.0))
+    fixed = Kick.from_cli_units(values["speed"], values["elevation"], values["azimuth"],
+                                values["sidespin"], values["topspin"])
+    bounds = default_bounds(args.max_speed, args.min_speed, args.max_spin)
+    wall_clearance = args.clearance if scenario.wall is not None else 0.0
+    start = time.perf_counter()
+    result = solve(scenario, (target.x_m, target.z_m), model, integrator, free=free,
+                   fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
+                   clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
+    kick = result.kick
+    # Never trust the search: the answer is what `simulate` says about the returned kick.
+    flight = simulate(kick, scenario, model, integrator, save_samples=args.plot is not None)
+    wall_time = time.perf_counter() - start
+    crossed = bool(flight.crossed)
+    cx, _, cz = (float(v) for v in flight.crossing_position_m)
+    miss = math.hypot(cx - target.x_m, cz - target.z_m) if crossed else math.inf
+    gap = float(flight.wall_clearance_m)
+    wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
+    if not (crossed and miss <= 1e-3 and wall_ok):
+        over = (f" over a {float(scenario.wall.height_m):.2f} m wall with {wall_clearance:g} m "
+                "clearance" if scenario.wall is not None else "")
+        best = f"best miss {miss:.3f} m" if crossed else "the best kick does not reach the line"
+        hint = "raise --max-speed or --max-spin, or free topspin"
+        if "topspin" in free:
+            hint = "raise --max-speed or --max-spin, or move the target"
+        print(f"kickopt solve: no kick up to {args.max_speed:g} m/s reaches {target.name} "
+              f"({target.x_m:+.3f}, {target.z_m:.3f}) m{over}: {best}; {hint}", file=sys.stderr)
+        return EXIT_UNREACHABLE
+    outcome = Outcome(int(flight.outcome)).label
+    prob = p_goal(kick, scenario, model, noise, seed=args.seed, clearance_m=wall_clearance)
+    tol = tolerances(kick, scenario, model, free, clearance_m=wall_clearance)
+    units = kick.to_cli_units()
+    notes = list(target.notes)
+    if outcome != "goal":
+        notes.append(f"the target is hit but the simulated ball is {outcome.upper()}, not a "
+                     "goal (Law 10: the whole ball over the line, touching no post or bar)")
+    if model.name == "seed-corner":
+        notes.append("seed-corner ignores spin: its spin axis is fixed by gamma = 83 deg; its "
+                     "K implies a ball radius of 0.22 m")
+    report = {
+        "kick": {k: units[k] for k in ("speed_mps", "elevation_deg", "azimuth_deg",
+                                       "sidespin_rps", "topspin_rps")},
+        "target": {"x": target.x_m, "z": target.z_m},
+        "crossing": {"x": cx, "z": cz, "t": float(flight.crossing_t_s)},
+        "miss_m": miss,
+        "outcome": outcome,
+        "p_goal": prob,
+        "tolerances": tol,
+        "iterations": int(result.iterations),
+        "wall_time_s": wall_time,
+        "model": model.name,
+        "scenario": scenario.name,
+    }
+    if args.plot:
+        from ._solve_plot import plot_solution
+
+        plot_solution(flight, scenario, (target.x_m, target.z_m), args.plot,
+                      title=f"{scenario.name} -> {target.name}: {outcome} ({model.name})")
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    speed = units["speed_mps"]
+    sigma = (f"speed {noise.speed_mps:g} m/s, elevation {math.degrees(noise.elevation_rad):g} "
+             f"deg, azimuth {math.degrees(noise.azimuth_rad):g} deg, spin "
+             f"{noise.spin_radps / (2 * math.pi):g} rev/s")
+    rows = [
+        ("kick", f"{speed:.2f} m/s ({speed * 3.6:.1f} km/h), elevation "
+                 f"{units['elevation_deg']:.2f} deg, azimuth {units['azimuth_deg']:+.2f} deg"),
+        ("spin", f"sidespin {units['sidespin_rps']:+.2f} rev/s, topspin "
+                 f"{units['topspin_rps']:+.2f} rev/s"),
+        ("target", f"{target.name}: x {target.x_m:+.3f} m, z {target.z_m:.3f} m"),
+        ("crossing", f"x {cx:+.4f} m, z {cz:.4f} m at t = {float(flight.crossing_t_s):.3f} s"),
+        ("miss", f"{miss * 1e3:.4f} mm"),
+        ("outcome", outcome.upper()),
+        ("frame clearance", f"{float(flight.margin_m):+.3f} m inside the clean-entry opening"),
+    ]
+    if scenario.wall is not None:
+        rows.append(("wall clearance", f"{gap:+.3f} m (required {wall_clearance:g} m)"))
+    rows += [
+        ("speed at goal line", f"{float(flight.speed_at_crossing_mps):.2f} m/s"),
+        ("P(goal)", f"{prob:.3f} (Monte Carlo, 10^4 kicks; noise {sigma})"),
+    ]
+    for name, t in tol.items():
+        window = ("none: the kick itself does not score" if t["minus"] is None else
+                  f"-{t['minus']:.2f} / +{t['plus']:.2f} {t['unit']}")
+        rows.append((f"tolerance {name}", window))
+    rows += [("prefer", args.prefer), ("free", ", ".join(free)),
+             ("iterations", str(report["iterations"])),
+             ("wall time", f"{wall_time:.3f} s (solve and verify)"),
+             ("model, integrator", f"{model.name}, {integrator.name}")]
+    width = max(len(k) for k, _ in rows)
+    print(f"{scenario.name} ({scenario.preset}) from "
+          f"({', '.join(f'{float(v):.2f}' for v in scenario.ball_position_m)}) m")
+    print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
+    for note in notes:
+        print(f"note: {note}")
+    if args.plot:
+        print(f"plot written to {args.plot}")
+    return 0
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """``kickopt reproduce``."""
+    from ._reproduce import corner_2019, futsal_penalty, render
+
+    table = corner_2019() if args.paper == "corner-2019" else futsal_penalty()
+    print(json.dumps(table) if args.json else render(table))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch ``solve`` / ``reproduce``."""
+    return run_solve(args) if args.command == "solve" else run_reproduce(args)
