@@ -4,6 +4,7 @@ Simulate kicked footballs and futsal balls with drag and spin, judge them per La
 differentiate through the flight.
 """
 
+from ._batch import simulate_batch as simulate_batch
 from ._flight import Flight as Flight
 from ._flight import default_model as default_model
 from ._flight import flight_from_solution as flight_from_solution

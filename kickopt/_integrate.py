@@ -151,7 +151,8 @@ class RK4(AbstractIntegrator):
         newton_iterations: Newton iterations per event root.
     """
 
-    step_s: float = eqx.field(static=True, default=0.002)
+    # 10 ms: the crossing error is then ~1e-8 m (benchmarks/README.md); 40 ms still meets 1 mm.
+    step_s: float = eqx.field(static=True, default=0.01)
     t_max_s: float = eqx.field(static=True, default=5.0)
     newton_iterations: int = eqx.field(static=True, default=6)
 
@@ -178,7 +179,9 @@ class RK4(AbstractIntegrator):
             g0, g1 = event_values(y, events), event_values(y1, events)
             crossing = (g0 <= 0.0) & (g1 > 0.0) & ~found & ~done
             t0 = index * h
-            new = (jnp.full(num_events, t0), y, f, y1, f1)
+            # Brackets keep only the step's end states; the vector field there is recomputed
+            # once after the scan instead of being carried through every step.
+            new = (jnp.full(num_events, t0), y, y1)
             brackets = jax.tree.map(
                 lambda old, cur: jnp.where(
                     crossing.reshape((-1,) + (1,) * (old.ndim - 1)), cur, old
@@ -194,14 +197,15 @@ class RK4(AbstractIntegrator):
             out = (jnp.where(done, jnp.nan, t0 + h), y_next) if save_samples else None
             return (y_next, f_next, done_next, found, brackets), out
 
-        init_brackets = (jnp.zeros(num_events, y0.dtype), zeros_e9, zeros_e9, zeros_e9, zeros_e9)
+        init_brackets = (jnp.zeros(num_events, y0.dtype), zeros_e9, zeros_e9)
         init = (y0, field(y0), jnp.array(False), jnp.zeros(num_events, bool), init_brackets)
         (y_last, _, landed, found, brackets), out = jax.lax.scan(
             step, init, jnp.arange(self.num_steps, dtype=y0.dtype)
         )
 
         def locate(bracket, k):
-            t0, b0, c0, b1, c1 = bracket
+            t0, b0, b1 = bracket
+            c0, c1 = field(b0), field(b1)
 
             def g(s):
                 return event_values(_hermite(s, h, b0, c0, b1, c1), events)[k]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
@@ -55,14 +56,15 @@ def _box_distance(points, lo, hi):
 
 
 def woodwork_distance(
-    position_m: Float[Array, 3], velocity_mps: Float[Array, 3], scenario: Scenario
+    position_m: Float[Array, "3"], velocity_mps: Float[Array, "3"], scenario: Scenario
 ) -> Float[Array, ""]:
     """Least distance from the ball centre to the posts and bar while crossing the line.
 
     The path through the slab ``-w_line - r <= y <= r`` is taken straight along the crossing
     velocity (over those ~0.35 m the Magnus bend is under a millimetre). Posts and bar are
     boxes ``w_line`` thick behind the inner faces ``x = ±W/2`` and the underside ``z = H``.
-    Distance to a convex box is convex along a line, so a fine sampling finds the minimum.
+    Distance to a convex box is convex along a line, so a golden-section search per box finds
+    its minimum (to about a micrometre).
 
     Arguments:
         position_m: ball centre where it crosses ``y = 0``.
@@ -74,25 +76,39 @@ def woodwork_distance(
     """
     r, d = scenario.ball_radius_m, scenario.line_width_m
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    ys = jnp.linspace(-d - r, r, 97)
-    points = position_m + (ys / velocity_mps[1])[:, None] * velocity_mps
     zero = jnp.zeros_like(half)
-    boxes_lo = jnp.stack(
+    lo = jnp.stack(
         [
             jnp.stack([half, -d, zero]),
             jnp.stack([-half - d, -d, zero]),
             jnp.stack([-half - d, -d, height]),
         ]
     )
-    boxes_hi = jnp.stack(
+    hi = jnp.stack(
         [
             jnp.stack([half + d, zero, height + d]),
             jnp.stack([-half, zero, height + d]),
             jnp.stack([half + d, zero, height + d]),
         ]
     )
-    dist = _box_distance(points[:, None, :], boxes_lo[None], boxes_hi[None])
-    return jnp.min(dist)
+    direction = velocity_mps / velocity_mps[1]
+
+    def dist(y):  # y: (3,) one path parameter per box
+        return _box_distance(position_m + y[:, None] * direction, lo, hi)
+
+    ratio = 0.5 * (math.sqrt(5.0) - 1.0)
+    a = jnp.full((3,), -d - r)
+    b = jnp.full((3,), r)
+    c, e = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fe = dist(c), dist(e)
+    for _ in range(30):
+        left = fc < fe
+        a, b = jnp.where(left, a, c), jnp.where(left, e, b)
+        c, e = jnp.where(left, b - ratio * (b - a), e), jnp.where(left, c, a + ratio * (b - a))
+        new = dist(jnp.where(left, c, e))
+        fc, fe = jnp.where(left, new, fe), jnp.where(left, fc, new)
+    ends = jnp.minimum(dist(jnp.full((3,), -d - r)), dist(jnp.full((3,), r)))
+    return jnp.min(jnp.minimum(jnp.minimum(fc, fe), ends))
 
 
 def wall_clearance(position_m: Float[Array, 3], wall: Wall, radius_m) -> Float[Array, ""]:

@@ -3,6 +3,7 @@
 import math
 
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import kickopt as ko
@@ -100,3 +101,21 @@ def test_bad_scenarios_raise_one_line_errors():
         ko.free_kick("football", (0.0, -8.0))
     with pytest.raises(ValueError, match="unknown preset"):
         ko.get_preset("rugby")
+
+
+def test_woodwork_distance_matches_brute_force_sampling():
+    from kickopt._outcome import _box_distance, woodwork_distance
+
+    scenario = ko.penalty()
+    rng = np.random.default_rng(4)
+    r, d, half, h = 0.11, 0.12, 3.66, 2.44
+    lo = np.array([[half, -d, 0], [-half - d, -d, 0], [-half - d, -d, h]])
+    hi = np.array([[half + d, 0, h + d], [-half, 0, h + d], [half + d, 0, h + d]])
+    for _ in range(20):
+        p = np.array([rng.uniform(-4.2, 4.2), 0.0, rng.uniform(0.1, 2.9)])
+        v = np.array([rng.uniform(-15, 15), rng.uniform(8, 30), rng.uniform(-5, 5)])
+        ys = np.linspace(-d - r, r, 20001)
+        pts = p + (ys / v[1])[:, None] * v
+        brute = np.asarray(_box_distance(pts[:, None, :], lo[None], hi[None])).min()
+        got = float(woodwork_distance(jnp.asarray(p), jnp.asarray(v), scenario))
+        assert got == pytest.approx(brute, abs=2e-5)

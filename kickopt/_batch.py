@@ -1,0 +1,77 @@
+"""Batched simulation: many kicks in cache-sized chunks, sharded over the available devices."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+from ._flight import Flight, default_model, simulate_unjitted
+from ._integrate import RK4, AbstractIntegrator
+from ._kick import Kick
+from ._models import AbstractModel
+from ._scenario import Scenario
+
+
+@eqx.filter_jit
+def _run(kicks, scenario, model, integrator, chunk_size, devices):
+    one = jax.vmap(lambda k: simulate_unjitted(k, scenario, model, integrator))
+
+    def per_device(block):  # (chunks, chunk) kicks -> flights; chunks run one after another
+        return jax.lax.map(one, block)
+
+    if len(devices) > 1:
+        mesh = Mesh(np.asarray(devices), ("d",))
+        per_device = jax.shard_map(
+            jax.vmap(per_device), mesh=mesh, in_specs=PartitionSpec("d"),
+            out_specs=PartitionSpec("d"), check_vma=False,
+        )
+    else:
+        per_device = jax.vmap(per_device)
+    return per_device(kicks)
+
+
+def simulate_batch(
+    kicks: Kick,
+    scenario: Scenario,
+    model: AbstractModel | None = None,
+    integrator: AbstractIntegrator | None = None,
+    *,
+    chunk_size: int = 256,
+) -> Flight:
+    """Simulate a 1-D batch of kicks.
+
+    Vectorised over chunks of ``chunk_size`` kicks, which keeps each step's working set in
+    cache (a plain ``vmap`` over 10^5 kicks streams every intermediate through memory and is
+    about twice as slow on a CPU), and sharded over all of ``jax.devices()`` (on a CPU, start
+    the process with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to use N cores).
+
+    Arguments:
+        kicks: a :class:`Kick` whose fields have shape ``(n,)``.
+        scenario, model, integrator: as for :func:`simulate`.
+        chunk_size: kicks per vectorised chunk.
+
+    Returns:
+        A :class:`Flight` whose fields have a leading axis of length ``n``.
+    """
+    kicks = Kick(*(jnp.asarray(v, dtype=float) for v in kicks))
+    n = kicks.speed_mps.shape[0]
+    model = default_model(scenario) if model is None else model
+    integrator = RK4() if integrator is None else integrator
+    devices = tuple(jax.devices())
+    chunk = max(1, min(chunk_size, math.ceil(n / len(devices))))
+    per_device = math.ceil(n / (chunk * len(devices)))
+    total = per_device * chunk * len(devices)
+    # Pad with copies of the first kick; the padding is cut off again below.
+    padded = jax.tree.map(
+        lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (total - n,))]).reshape(
+            len(devices), per_device, chunk
+        ),
+        kicks,
+    )
+    out = _run(padded, scenario, model, integrator, chunk, devices)
+    return jax.tree.map(lambda a: a.reshape((total,) + a.shape[3:])[:n], out)
