@@ -12,12 +12,18 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import subprocess
 import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+import serial
+from cobs import cobs
+
+from device._protocol import AckBody, FrameDecoder, Packet
 
 ROOT = Path(__file__).resolve().parent
 FIRMWARE_DIR = ROOT / "firmware"
@@ -266,3 +272,65 @@ class SimulatedBand:
                 if left <= 0:
                     return None
                 self._cond.wait(left)
+
+
+class RawHost:
+    """A bare host on the band's pty (no link logic): sends frames, decodes every ACK in a
+    reader thread. For tests and benchmarks that want exact bytes on the wire."""
+
+    def __init__(self, port: str, key: bytes, baud: int = 9600) -> None:
+        self.ser = serial.Serial(port, baud, timeout=0.02)
+        self.decoder = FrameDecoder(key)
+        self.acks: list[tuple[Packet, AckBody]] = []
+        self.bad = 0
+        self._cond = threading.Condition()
+        self._stop = False
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop:
+            try:
+                # one byte or whatever is waiting: read(256) would sit out its timeout
+                data = self.ser.read(max(1, self.ser.in_waiting))
+            except (serial.SerialException, OSError):
+                return
+            for item in self.decoder.feed(data):
+                with self._cond:
+                    if isinstance(item, Packet):
+                        self.acks.append((item, AckBody.unpack(item.body)))
+                    else:
+                        self.bad += 1
+                    self._cond.notify_all()
+
+    def send(self, wire: bytes) -> None:
+        self.ser.write(wire)
+        self.ser.flush()
+
+    def wait_acks(self, n: int, timeout: float = 1.5) -> list[tuple[Packet, AckBody]]:
+        """Waits for n more ACKs than seen at the last call; returns those."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            start = getattr(self, "_seen", 0)
+            while len(self.acks) < start + n and time.monotonic() < deadline:
+                self._cond.wait(deadline - time.monotonic())
+            got = self.acks[start: start + n]
+            self._seen = start + len(got)
+            return got
+
+    def exchange(self, wire: bytes, timeout: float = 1.5) -> tuple[Packet, AckBody]:
+        """Sends one frame and returns the ACK that answers its seq (stale ACKs are skipped)."""
+        seq = struct.unpack_from("<I", cobs.decode(wire[:-1]), 2)[0]
+        deadline = time.monotonic() + timeout
+        self.send(wire)
+        while True:
+            got = self.wait_acks(1, max(0.0, deadline - time.monotonic()))
+            if not got:
+                raise AssertionError(f"no ACK for seq {seq}: {wire.hex()}")
+            if got[0][1].acked_seq == seq:
+                return got[0]
+
+    def close(self) -> None:
+        self._stop = True
+        self._thread.join(timeout=2)
+        self.ser.close()
