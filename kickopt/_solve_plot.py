@@ -54,7 +54,7 @@ def plot_solution(flight: Flight, scenario: Scenario, target_xz_m, path: str,
         side.plot([0.0], [z], "o", color="tab:orange")
     for ax, (xl, yl, name) in zip((top, side, mouth), (("x (m)", "y (m)", "top view"),
                                                        ("y (m)", "z (m)", "side view"),
-                                                       ("x (m)", "z (m)", "goal mouth"))):
+                                                       ("x (m)", "z (m)", "goal mouth")), strict=True):
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.set_title(name)
