@@ -107,6 +107,9 @@ def test_pairing_needs_the_button_and_survives_power_cycle(tmp_path):
     stack = max(e.get("stack") for e in band.events if e.kind == "exit")
     assert size["flash"] <= 8192
     assert size["ram"] + stack <= 1024, (size, stack)
+    # the watchdog runs (WDE, bit 3 of WDTCSR) and never had to bite
+    assert all(e.get("wdtcsr") & 0x08 for e in band.events if e.kind == "exit")
+    assert not [e for e in band.events if e.kind in ("reset", "crash")]
 
 
 def test_counters_reserved_in_blocks_across_power_cycles(tmp_path):

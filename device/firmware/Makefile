@@ -18,11 +18,15 @@ SRCS = main.c protocol.c blake2s.c cobs.c crc16.c
 OBJS = $(SRCS:%.c=$(BUILD)/%.o)
 HDRS = $(wildcard *.h)
 
-.PHONY: all size clean flash
+.PHONY: all size clean flash FORCE
 
 all: $(BUILD)/band.hex size
 
-$(BUILD)/%.o: %.c $(HDRS) Makefile | $(BUILD)
+# Rebuild when the flags change (e.g. another BAUD into the same BUILD directory).
+$(BUILD)/.flags: FORCE | $(BUILD)
+	@echo '$(CFLAGS)' | cmp -s - $@ || echo '$(CFLAGS)' > $@
+
+$(BUILD)/%.o: %.c $(HDRS) Makefile $(BUILD)/.flags | $(BUILD)
 	$(CC) $(CFLAGS) -c $< -o $@
 
 # BLAKE2s is the hot path (one compression per tag): -O2 is faster and here even smaller.

@@ -5,7 +5,9 @@
  *   {"pin": "PB5", "v": 1, "cyc": C, "t_ms": T}                every change of PB5, PD3, PB0, PB1
  *   {"ev": "rx_end", "cyc": C, "t_ms": T}                      a 0x00 delimiter reached the AVR
  *   {"ev": "tx_start", "cyc": C, "t_ms": T}                    first byte of a band frame
- *   {"ev": "reset" | "crash" | "exit", ...}
+ *   {"ev": "reset" | "crash", ...}
+ *   {"ev": "exit", "awake": fraction of cycles not asleep, "stack": deepest stack (bytes),
+ *    "record_writes": counter records written to EEPROM, "wdtcsr": watchdog register}
  * Usage: band_sim [--button] [--eeprom FILE] [--speed X] [--freq HZ] firmware.elf */
 #include <errno.h>
 #include <fcntl.h>
@@ -462,9 +464,10 @@ int main(int argc, char **argv)
     {
         char buf[160];
         snprintf(buf, sizeof buf,
-                 "\"ev\": \"exit\", \"awake\": %.4f, \"stack\": %u, \"record_writes\": %u",
+                 "\"ev\": \"exit\", \"awake\": %.4f, \"stack\": %u, \"record_writes\": %u, "
+                 "\"wdtcsr\": %u",
                  avr->cycle ? 1.0 - (double)slept_cycles / (double)avr->cycle : 0.0,
-                 stack_used(), rec_writes);
+                 stack_used(), rec_writes, avr->data[0x60] /* WDTCSR */);
         emit(buf); /* awake: fraction of cycles the AVR was not sleeping */
     }
     pty_flush_out();
