@@ -13,14 +13,16 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 solve: $(STAMP)
-	$(VENV)/bin/kickopt simulate --scenario corner --speed 27 --elevation 19 --azimuth 18 --sidespin 8
+	$(VENV)/bin/kickopt solve --target top-corner
 
 # Debian packages the firmware tests need (gcc-avr, avr-libc, simavr, ...); no-op when present.
 sysdeps:
 	bash .ci/install-sysdeps.sh
 
+# Wristband firmware (9600 baud default, the 115200 build the tests also use) and its simavr harness.
 firmware: sysdeps
 	$(MAKE) -C device/firmware
+	$(MAKE) -C device/firmware BAUD=115200 BUILD=build/115200
 	$(MAKE) -C device/sim
 
 lint: $(STAMP)
