@@ -58,8 +58,9 @@ def simulate_batch(
     Returns:
         A :class:`Flight` whose fields have a leading axis of length ``n``.
     """
-    kicks = Kick(*(jnp.asarray(v, dtype=float) for v in kicks))
-    n = kicks.speed_mps.shape[0]
+    fields = [jnp.asarray(v, dtype=float) for v in kicks]
+    n = max(int(np.prod(v.shape)) for v in fields)
+    kicks = Kick(*(jnp.broadcast_to(v, (n,)) for v in fields))  # scalars apply to every kick
     model = default_model(scenario) if model is None else model
     integrator = RK4() if integrator is None else integrator
     devices = tuple(jax.devices())
