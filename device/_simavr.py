@@ -9,6 +9,7 @@ band frame). EEPROM lives in a file, so :meth:`SimulatedBand.power_cycle` keeps 
 
 from __future__ import annotations
 
+import binascii
 import json
 import os
 import shutil
@@ -99,17 +100,27 @@ EEPROM_SIZE = 1024
 PAIRED_MAGIC = 0xA5
 
 
-def write_paired_eeprom(path: str | os.PathLike[str], key: bytes) -> None:
-    """Writes an EEPROM image of a band paired with ``key`` and fresh counters.
+def write_paired_eeprom(
+    path: str | os.PathLike[str], key: bytes, high_water: int | None = None,
+    band_seq: int | None = None,
+) -> None:
+    """Writes an EEPROM image of a band paired with ``key``.
 
-    Layout (firmware main.c): byte 0 = 0xA5 when paired, bytes 1..32 = key, counter records
-    at 0x40 and 0x50 (absent here: erased 0xFF, so high-water and band seq start at 0).
+    Layout (firmware main.c): byte 0 = 0xA5 when paired, bytes 1..32 = key, counter records A
+    at 0x40 and B at 0x50 (reserved high-water u32 LE, reserved band seq u32 LE, CRC-16 BE).
+    Without ``high_water``/``band_seq`` the records stay erased and both counters start at 0;
+    with them the band resumes exactly there (its next ACK carries ``band_seq + 1``).
     """
     if len(key) != 32:
         raise ValueError(f"key must be 32 bytes, got {len(key)}")
     image = bytearray(b"\xff" * EEPROM_SIZE)
     image[0] = PAIRED_MAGIC
     image[1:33] = key
+    if high_water is not None or band_seq is not None:
+        rec = struct.pack("<II", high_water or 0, band_seq or 0)
+        rec += binascii.crc_hqx(rec, 0xFFFF).to_bytes(2, "big")
+        image[0x40:0x4A] = rec
+        image[0x50:0x5A] = rec
     Path(path).write_bytes(bytes(image))
 
 
