@@ -48,3 +48,12 @@ from ._scenario import penalty as penalty
 from ._scenario import spot as spot
 
 __version__ = "0.1.0"
+from ._solve import Bounds as Bounds
+from ._solve import Noise as Noise
+from ._solve import SolveResult as SolveResult
+from ._solve import default_bounds as default_bounds
+from ._solve import p_goal as p_goal
+from ._solve import solve as solve
+from ._solve import tolerances as tolerances
+from ._targets import Target as Target
+from ._targets import resolve_target as resolve_target

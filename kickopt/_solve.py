@@ -101,7 +101,7 @@ class Noise(NamedTuple):
                             self.spin_radps, self.spin_radps], dtype=float)
 
 
-class Result(NamedTuple):
+class SolveResult(NamedTuple):
     """What :func:`solve` found (not yet verified: see :func:`kickopt.simulate`).
 
     Attributes:
@@ -328,7 +328,7 @@ def solve(
     num_starts: int = 8,
     num_noise_samples: int = 32,
     seed: int = 0,
-) -> Result:
+) -> SolveResult:
     """Find the kick whose goal-plane crossing is ``target_xz_m``.
 
     Arguments:
@@ -348,7 +348,7 @@ def solve(
         seed: PRNG seed of those samples.
 
     Returns:
-        A :class:`Result`; verify it with :func:`kickopt.simulate` before trusting it.
+        A :class:`SolveResult`; verify it with :func:`kickopt.simulate` before trusting it.
     """
     unknown = set(free) - set(PARAMETERS)
     if unknown or not free:
@@ -375,7 +375,7 @@ def solve(
         jnp.asarray(clearance_m, dtype=float), eps, noise.sigma(), prefer == "robust",
         scenario, model, integrator,
     )
-    return Result(_kick(p), miss, gap, crossed, iterations, search_miss)
+    return SolveResult(_kick(p), miss, gap, crossed, iterations, search_miss)
 
 
 @eqx.filter_jit
