@@ -354,10 +354,10 @@ def test_random_streams_never_crash_or_act(tmp_path):
     with SimulatedBand(eeprom=ee, baud=115200, speed=4.0, build_first=False) as band:
         host = Host(band.port, KEY, baud=115200)
 
-        @settings(max_examples=40, deadline=None, derandomize=True, database=None,
+        @settings(max_examples=50, deadline=None, derandomize=True, database=None,
                   suppress_health_check=list(HealthCheck))
-        @given(st.lists(st.one_of(_garbage, _tagless, _flipped, _wrong_key), min_size=30,
-                        max_size=80))
+        @given(st.lists(st.one_of(_garbage, _tagless, _flipped, _wrong_key), min_size=60,
+                        max_size=90))
         def stream(chunks):
             data = b"".join(chunks)
             host.send(data)
@@ -378,7 +378,8 @@ def test_random_streams_never_crash_or_act(tmp_path):
         assert ack.status == 0
         checked = len(host.acks)
         host.close()
-        assert sent["frames"] >= 2000, sent
+        print(f"random streams: {sent}, {checked} ACKs (bad tags refused)")
+        assert sent["frames"] >= 3000, sent
         assert checked > 300  # the band really verified (and refused) many of them
         assert not band.pin_events("PB5") and not band.pin_events("PD3")
         assert not band.kinds("reset") and not band.kinds("crash") and band.alive
