@@ -78,6 +78,8 @@ def test_protocol_vectors_on_the_avr(tmp_path):
     byte (its COBS, CRC and BLAKE2s, running on the AVR, against shared/protocol-vectors.json)."""
     vec_path = Path(__file__).resolve().parents[2] / "shared" / "protocol-vectors.json"
     if not vec_path.exists():
+        if _in_ci():
+            pytest.fail(f"{vec_path} not found")
         pytest.skip(f"{vec_path} not found")
     vec = json.loads(vec_path.read_text())
     key = bytes.fromhex(vec["key_hex"])

@@ -21,8 +21,8 @@ from device._protocol import crc16, encode_frame
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "device" / "firmware"
-VECTORS = json.loads((ROOT.parent / "shared" / "protocol-vectors.json").read_text()) if (
-    ROOT.parent / "shared" / "protocol-vectors.json").exists() else None
+VECTORS_PATH = ROOT.parent / "shared" / "protocol-vectors.json"
+VECTORS = json.loads(VECTORS_PATH.read_text()) if VECTORS_PATH.exists() else None
 SOURCES = ["cobs.c", "crc16.c", "blake2s.c", "protocol.c"]
 KEY = bytes(range(0x40, 0x60))
 ZERO = bytes(32)
@@ -101,6 +101,11 @@ def need(tool: str) -> None:
 @pytest.fixture(scope="module")
 def build_dir(tmp_path_factory) -> Path:
     need("gcc")
+    if VECTORS is None:
+        msg = f"{VECTORS_PATH} not found (the shared specs sit next to the repository)"
+        if in_ci():
+            pytest.fail(msg)
+        pytest.skip(msg)
     d = tmp_path_factory.mktemp("fwc")
     (d / "shim.c").write_text(SHIM)
     srcs = [str(FW / s) for s in SOURCES] + [str(d / "shim.c")]
@@ -242,7 +247,6 @@ def test_blake2s_rejects_bad_parameters(lib):
 
 # -- CRC and COBS ---------------------------------------------------------------------------
 def test_crc_check_value_and_random(lib):
-    assert VECTORS is not None
     check = VECTORS["crc16_ccitt_false_check"]
     assert lib.crc16_ccitt_false(check["input_ascii"].encode(), 9) == int(check["crc_hex"], 16)
     assert lib.crc16_ccitt_false(b"123456789", 9) == 0x29B1
