@@ -8,8 +8,16 @@ import math
 import sys
 import time
 
-from ._cli import (CliError, _finite, add_scenario_arguments, build_integrator, build_model,
-                   build_scenario, check_plot_path, check_range)
+from ._cli import (
+    CliError,
+    _finite,
+    add_scenario_arguments,
+    build_integrator,
+    build_model,
+    build_scenario,
+    check_plot_path,
+    check_range,
+)
 
 EXIT_UNREACHABLE = 3
 PENALTIES = ("penalty", "futsal-penalty", "futsal-second-penalty")

@@ -52,9 +52,9 @@ def plot_solution(flight: Flight, scenario: Scenario, target_xz_m, path: str,
         x, _, z = np.asarray(flight.crossing_position_m)
         mouth.add_patch(plt.Circle((x, z), r, fill=False, color="tab:orange", label="ball"))
         side.plot([0.0], [z], "o", color="tab:orange")
-    for ax, (xl, yl, name) in zip((top, side, mouth), (("x (m)", "y (m)", "top view"),
-                                                       ("y (m)", "z (m)", "side view"),
-                                                       ("x (m)", "z (m)", "goal mouth")), strict=True):
+    labels = (("x (m)", "y (m)", "top view"), ("y (m)", "z (m)", "side view"),
+              ("x (m)", "z (m)", "goal mouth"))
+    for ax, (xl, yl, name) in zip((top, side, mouth), labels, strict=True):
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.set_title(name)
