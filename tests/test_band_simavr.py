@@ -99,6 +99,11 @@ def test_protocol_vectors_on_the_avr(tmp_path):
         _, ack = host.exchange(frames["pair"])
         assert ack.status == 5  # no button
         host.close()
+        band.power_cycle()  # the reservation above seq 0xFFFFFFFE saturates, never wraps
+        host = Host(band.port, key)
+        _, ack = host.exchange(frames["goal_large_seq"])
+        assert (ack.status, ack.band_high_water) == (2, 0xFFFFFFFF)
+        host.close()
     write_paired_eeprom(ee, key, high_water=0x384, band_seq=1)
     with SimulatedBand(eeprom=ee, build_first=False) as band:
         host = Host(band.port, key)

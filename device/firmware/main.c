@@ -198,9 +198,17 @@ static void ee_wait(uint8_t until_durable)
     }
 }
 
+/* Saturating: seqs go up to 0xFFFFFFFF (a vector uses 0xFFFFFFFE) and a wrapped mark would
+ * look smaller than the value it must cover. */
+static __attribute__((noinline)) uint32_t sat_add(uint32_t a, uint8_t b)
+{
+    uint32_t r = a + b;
+    return r < a ? 0xFFFFFFFFUL : r;
+}
+
 static uint32_t next_mark(uint32_t v, uint32_t mark)
 {
-    return v + RES_BLOCK > mark ? v + RES_BLOCK + RES_MARGIN : mark;
+    return sat_add(v, RES_BLOCK) > mark ? sat_add(v, RES_BLOCK + RES_MARGIN) : mark;
 }
 
 /* Makes hw and tx durable before they are used, and schedules the next block early. */
@@ -213,13 +221,13 @@ static void reserve(uint32_t hw, uint32_t tx)
             ee_wait(1);
         }
     }
-    if (!job_pos && (hw + RES_MARGIN > dur_hw || tx + RES_MARGIN > dur_tx))
+    if (!job_pos && (sat_add(hw, RES_MARGIN) > dur_hw || sat_add(tx, RES_MARGIN) > dur_tx))
         ee_start(next_mark(hw, dur_hw), next_mark(tx, dur_tx));
 }
 
 static void reserve_hw(uint32_t v)
 {
-    reserve(v, band.tx_seq + 1);
+    reserve(v, sat_add(band.tx_seq, 1));
 }
 
 static void reserve_tx(uint32_t v)
@@ -235,7 +243,7 @@ static void store_key(const uint8_t *key, uint32_t hw)
     eeprom_update_byte(EE_MAGIC, 0xFF); /* a torn key write leaves the band unpaired */
     eeprom_update_block(key, EE_KEY, KEY_LEN);
     eeprom_update_byte(EE_MAGIC, PAIRED_MAGIC);
-    ee_start(hw + RES_BLOCK + RES_MARGIN, next_mark(band.tx_seq + 1, dur_tx));
+    ee_start(sat_add(hw, RES_BLOCK + RES_MARGIN), next_mark(sat_add(band.tx_seq, 1), dur_tx));
     ee_wait(0);
 }
 
@@ -341,7 +349,7 @@ int main(void)
     band.reserve_hw = reserve_hw;
     band.reserve_tx = reserve_tx;
     band.store_key = store_key;
-    ee_start(next_mark(hw, hw), next_mark(tx + 1, tx));
+    ee_start(next_mark(hw, hw), next_mark(sat_add(tx, 1), tx));
 
     UBRR0H = UBRRH_VALUE;
     UBRR0L = UBRRL_VALUE;
