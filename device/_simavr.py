@@ -89,6 +89,17 @@ def build(baud: int = 9600, bench: bool = False) -> Path:
     return elf
 
 
+def build_selftest() -> Path:
+    """Builds the AVR self-test image (``make selftest``) and the harness; returns the ELF."""
+    for cmd in (["make", "-s", "-C", str(FIRMWARE_DIR), "selftest"],
+                ["make", "-s", "-C", str(SIM_DIR)]):
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
+            raise SimError(f"{' '.join(cmd[:4])} failed: " + " | ".join(tail))
+    return FIRMWARE_DIR / "build" / "selftest.elf"
+
+
 def firmware_size(elf: Path) -> dict[str, int]:
     """Flash (text + data) and static RAM (data + bss) of an ELF, from ``avr-size``."""
     out = subprocess.run(["avr-size", str(elf)], capture_output=True, text=True, check=True)
@@ -136,6 +147,7 @@ class SimulatedBand:
         build_first: run make before starting.
         link: keep a symlink here to the current pty, so a host can reopen "the same port"
             after :meth:`power_cycle` (which gives a new pty).
+        elf: run this ELF instead of the band firmware (e.g. :func:`build_selftest`).
     """
 
     def __init__(
@@ -148,6 +160,7 @@ class SimulatedBand:
         speed: float = 1.0,
         build_first: bool = True,
         link: str | os.PathLike[str] | None = None,
+        elf: str | os.PathLike[str] | None = None,
     ) -> None:
         self.button = button
         self.baud = baud
@@ -159,7 +172,10 @@ class SimulatedBand:
             self._tmp = tempfile.TemporaryDirectory(prefix="band-ee-")
             eeprom = Path(self._tmp.name) / "eeprom.bin"
         self.eeprom = Path(eeprom)
-        self.elf = build(baud, bench) if build_first else firmware_elf(baud, bench)
+        if elf is not None:
+            self.elf = Path(elf)
+        else:
+            self.elf = build(baud, bench) if build_first else firmware_elf(baud, bench)
         self.events: list[Event] = []
         self.port: str = ""
         self.run = -1

@@ -9,6 +9,8 @@ import time
 from pathlib import Path
 
 import pytest
+import serial
+from cobs import cobs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,6 +25,7 @@ from device._simavr import RawHost as Host
 from device._simavr import (
     SimulatedBand,
     build,
+    build_selftest,
     firmware_elf,
     firmware_size,
     missing_tools,
@@ -71,6 +74,48 @@ def paired(tmp_path):
             yield band, host
         finally:
             host.close()
+
+
+def test_c_checks_on_the_avr():
+    """The self-test image runs RFC 7693's selftest, the keyed KAT, CRC, COBS and a vector frame
+    on the simulated ATmega328P; each result must equal Python's independent implementation."""
+    import hashlib
+
+    def seq(n, seed):
+        a, b, out = (0xDEAD4BAD * seed) & 0xFFFFFFFF, 1, bytearray()
+        for _ in range(n):
+            a, b = b, (a + b) & 0xFFFFFFFF
+            out.append(b >> 24)
+        return bytes(out)
+
+    grand = hashlib.blake2s()
+    for outlen in (16, 20, 28, 32):
+        for inlen in (0, 3, 64, 65, 255, 1024):
+            grand.update(hashlib.blake2s(seq(inlen, inlen), digest_size=outlen).digest())
+            grand.update(hashlib.blake2s(seq(inlen, inlen), digest_size=outlen,
+                                         key=seq(outlen, outlen)).digest())
+    kat = hashlib.blake2s()
+    for n in range(256):
+        kat.update(hashlib.blake2s(bytes(range(n)), key=bytes(range(32))).digest())
+    enc = cobs.encode(bytes(range(256)))
+    goal_wire = encode_frame(GOAL, 1, bytes.fromhex("0700000040e201002a00"),
+                             bytes(range(0x40, 0x60)))
+    want = [
+        f"B2S-SELFTEST {grand.hexdigest()}",
+        f"B2S-KAT {kat.hexdigest()}",
+        "CRC 29b1",
+        f"COBS {len(enc):04x} {crc16(enc):04x} ok",
+        f"GOAL {goal_wire.hex()}",
+        "END",
+    ]
+    assert want[0].endswith("6a411f08ce25adcdfb02aba641451cec53c598b24f4fc787fbdc88797f4c1dfe")
+    with SimulatedBand(elf=build_selftest(), baud=115200, speed=50.0) as band:
+        ser = serial.Serial(band.port, 115200, timeout=0.2)
+        text, deadline = b"", time.monotonic() + 30
+        while b"END\n" not in text and time.monotonic() < deadline:
+            text += ser.read(4096)
+        ser.close()
+    assert text.decode().splitlines() == want
 
 
 def test_protocol_vectors_on_the_avr(tmp_path):

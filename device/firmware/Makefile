@@ -2,6 +2,7 @@
 #   make                    -> build/band.elf, build/band.hex (9600 baud), prints avr-size
 #   make BAUD=115200 BUILD=build/115200
 #   make BENCH=1 BUILD=build/bench   (PB1 high around every BLAKE2s tag, for cycle counting)
+#   make selftest           -> build/selftest.elf: the C checks on the AVR itself (prints on UART)
 MCU ?= atmega328p
 F_CPU ?= 16000000UL
 BAUD ?= 9600
@@ -18,7 +19,7 @@ SRCS = main.c protocol.c blake2s.c cobs.c crc16.c
 OBJS = $(SRCS:%.c=$(BUILD)/%.o)
 HDRS = $(wildcard *.h)
 
-.PHONY: all size clean flash FORCE
+.PHONY: all size clean flash selftest FORCE
 
 all: $(BUILD)/band.hex size
 
@@ -34,6 +35,15 @@ $(BUILD)/blake2s.o: CFLAGS += -O2
 
 $(BUILD)/band.elf: $(OBJS)
 	$(CC) $(LDFLAGS) $(OBJS) -o $@
+
+# Test image, 115200 baud, run in simavr by the tests; never flashed to a band.
+selftest: $(BUILD)/selftest.elf
+
+$(BUILD)/selftest.o: selftest.c $(HDRS) Makefile $(BUILD)/.flags | $(BUILD)
+	$(CC) $(CFLAGS) -UBAUD -DBAUD=115200 -c $< -o $@
+
+$(BUILD)/selftest.elf: $(BUILD)/selftest.o $(filter-out $(BUILD)/main.o,$(OBJS))
+	$(CC) $(LDFLAGS) $^ -o $@
 
 $(BUILD)/band.hex: $(BUILD)/band.elf
 	$(OBJCOPY) -O ihex -R .eeprom $< $@
