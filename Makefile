@@ -19,10 +19,11 @@ solve: $(STAMP)
 sysdeps:
 	bash .ci/install-sysdeps.sh
 
-# Wristband firmware (9600 baud default, the 115200 build the tests also use) and its simavr harness.
+# Wristband firmware (9600 baud; 115200 and the AVR self-test image for the tests) and its simavr harness.
 firmware: sysdeps
 	$(MAKE) -C device/firmware
 	$(MAKE) -C device/firmware BAUD=115200 BUILD=build/115200
+	$(MAKE) -C device/firmware selftest
 	$(MAKE) -C device/sim
 
 lint: $(STAMP)
