@@ -46,7 +46,7 @@ class Event:
     kind: str  # "pin", "rx_end", "tx_start", "reset", "crash", "exit"
     t_ms: float  # simulated time since power-up of this run
     cycle: int
-    pin: str | None = None
+    pin: str | None = None  # the port pin: "PB5", "PD3", "PB0" (PIN_NAMES gives the role)
     value: int | None = None
     run: int = 0  # which power-up of the band (0, 1, ... after power_cycle)
     extra: tuple[tuple[str, object], ...] = ()  # other fields (exit: "awake", "stack")
@@ -222,7 +222,7 @@ class SimulatedBand:
             except ValueError:
                 continue
             if "pin" in d:
-                ev = Event("pin", d["t_ms"], d["cyc"], d["pin"], d["v"], run)
+                ev = Event("pin", d["t_ms"], d["cyc"], d["port"], d["level"], run)
             else:
                 extra = tuple((k, v) for k, v in d.items() if k not in ("ev", "t_ms", "cyc"))
                 ev = Event(d.get("ev", "?"), d.get("t_ms", 0.0), d.get("cyc", 0), run=run,

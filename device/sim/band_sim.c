@@ -2,7 +2,8 @@
  * Runs the ELF on a simulated ATmega328P in (about) real time, bridges USART0 to a
  * pseudo-terminal, and prints JSON lines on stdout:
  *   {"pty": "/dev/pts/N"}                                      first line
- *   {"pin": "PB5", "v": 1, "cyc": C, "t_ms": T}                every change of PB5, PD3, PB0, PB1
+ *   {"pin": "goal_led", "port": "PB5", "level": 1, "cyc": C, "t_ms": T}
+ *                                    every change of PB5 goal_led, PD3 motor, PB0 link_led, PB1 bench
  *   {"ev": "rx_end", "cyc": C, "t_ms": T}                      a 0x00 delimiter reached the AVR
  *   {"ev": "tx_start", "cyc": C, "t_ms": T}                    first byte of a band frame
  *   {"ev": "reset" | "crash", ...}
@@ -155,9 +156,11 @@ static void emit(const char *fmt_body)
 static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     static int last[4] = {-1, -1, -1, -1};
-    char buf[64];
+    char buf[96];
     intptr_t i = (intptr_t)param;
-    static const char *names[4] = {"PB5", "PD3", "PB0", "PB1"};
+    /* Same names and fields as the software band's events (device/_softband.py). */
+    static const char *names[4] = {"goal_led", "motor", "link_led", "bench"};
+    static const char *ports[4] = {"PB5", "PD3", "PB0", "PB1"};
     (void)irq;
     value = value ? 1 : 0;
     if (last[i] == (int)value)
@@ -168,7 +171,8 @@ static void on_pin(struct avr_irq_t *irq, uint32_t value, void *param)
         return;
     }
     last[i] = (int)value;
-    snprintf(buf, sizeof buf, "\"pin\": \"%s\", \"v\": %u", names[i], value);
+    snprintf(buf, sizeof buf, "\"pin\": \"%s\", \"port\": \"%s\", \"level\": %u", names[i],
+             ports[i], value);
     emit(buf);
 }
 
