@@ -8,7 +8,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._flight import Flight, default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
@@ -18,21 +18,22 @@ from ._scenario import Scenario
 
 
 @eqx.filter_jit
-def _run(kicks, scenario, model, integrator, chunk_size, devices):
+def _run(kicks, scenario, model, integrator, devices):
     one = jax.vmap(lambda k: simulate_unjitted(k, scenario, model, integrator))
 
-    def per_device(block):  # (chunks, chunk) kicks -> flights; chunks run one after another
+    def per_device(block):  # (chunks, chunk): one chunk after another, each vectorised
         return jax.lax.map(one, block)
 
-    if len(devices) > 1:
+    if len(devices) > 1 and isinstance(integrator, RK4):
+        # shard_map keeps each device's chunk loop local. diffrax's root finder cannot be
+        # traced under shard_map (optimistix's closure conversion), so a diffrax batch is
+        # left to the partitioner through the input's sharding instead.
         mesh = Mesh(np.asarray(devices), ("d",))
-        per_device = jax.shard_map(
+        return jax.shard_map(
             jax.vmap(per_device), mesh=mesh, in_specs=PartitionSpec("d"),
             out_specs=PartitionSpec("d"), check_vma=False,
-        )
-    else:
-        per_device = jax.vmap(per_device)
-    return per_device(kicks)
+        )(kicks)
+    return jax.vmap(per_device)(kicks)
 
 
 def simulate_batch(
@@ -74,5 +75,8 @@ def simulate_batch(
         ),
         kicks,
     )
-    out = _run(padded, scenario, model, integrator, chunk, devices)
+    if len(devices) > 1:
+        sharding = NamedSharding(Mesh(np.asarray(devices), ("d",)), PartitionSpec("d"))
+        padded = jax.device_put(padded, sharding)
+    out = _run(padded, scenario, model, integrator, devices)
     return jax.tree.map(lambda a: a.reshape((total,) + a.shape[3:])[:n], out)

@@ -212,9 +212,12 @@ class RK4(AbstractIntegrator):
 
             g_start, g_end = g(jnp.zeros((), y0.dtype)), g(jnp.ones((), y0.dtype))
             s = jnp.clip(g_start / (g_start - g_end + 1e-300), 0.0, 1.0)
-            for _ in range(self.newton_iterations):
+            def newton(_, s):
                 value, slope = jax.jvp(g, (s,), (jnp.ones_like(s),))
-                s = jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
+                return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
+
+            # A loop rather than unrolled: a smaller program compiles faster.
+            s = jax.lax.fori_loop(0, self.newton_iterations, newton, s)
             return t0 + s * h, _hermite(s, h, b0, c0, b1, c1)
 
         event_t, event_state = jax.vmap(locate)(brackets, jnp.arange(num_events))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 import math
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
@@ -100,13 +101,16 @@ def woodwork_distance(
     a = jnp.full((3,), -d - r)
     b = jnp.full((3,), r)
     c, e = b - ratio * (b - a), a + ratio * (b - a)
-    fc, fe = dist(c), dist(e)
-    for _ in range(30):
+    def golden_step(_, carry):
+        a, b, c, e, fc, fe = carry
         left = fc < fe
         a, b = jnp.where(left, a, c), jnp.where(left, e, b)
         c, e = jnp.where(left, b - ratio * (b - a), e), jnp.where(left, c, a + ratio * (b - a))
         new = dist(jnp.where(left, c, e))
-        fc, fe = jnp.where(left, new, fe), jnp.where(left, fc, new)
+        return a, b, c, e, jnp.where(left, new, fe), jnp.where(left, fc, new)
+
+    # A loop, not an unrolled Python for: it keeps the compiled program (and compile time) small.
+    *_, fc, fe = jax.lax.fori_loop(0, 30, golden_step, (a, b, c, e, dist(c), dist(e)))
     ends = jnp.minimum(dist(jnp.full((3,), -d - r)), dist(jnp.full((3,), r)))
     return jnp.min(jnp.minimum(jnp.minimum(fc, fe), ends))
 
