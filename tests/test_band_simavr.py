@@ -280,6 +280,14 @@ def test_clear_and_test_pattern(paired):
     assert ack.status == 0
     time.sleep(1.1)
     assert len(rising(band, "PB0")) - before["PB0"] == 3
+    # one program per output: a TEST on the LED replaces a running goal there, not the motor's
+    host.exchange(goal(5))
+    n_led, n_motor = len(rising(band, "PB5")), len(rising(band, "PD3"))
+    _, ack = host.exchange(frame(TEST, 6, b"\x01"))
+    time.sleep(1.3)
+    assert len(rising(band, "PB5")) - n_led == 2  # the goal's edge was earlier: 1 + 2 more
+    assert band.pin_events("PB5")[-1].value == 0  # and it stays off after the blinks
+    assert len(rising(band, "PD3")) - n_motor >= 2  # the motor goes on pulsing the goal
 
 
 def test_replay_refused_after_band_power_cycle_and_host_restart(tmp_path):

@@ -63,8 +63,8 @@ static uint32_t job_hw, job_tx;
 static uint8_t job_rec[EE_REC_LEN];
 static uint8_t job_pos; /* 0 idle, else index + 1 of the next byte to write (A then B) */
 
-static uint8_t goal_on, test_mask, link_seen;
-static uint32_t goal_t0, test_t0, link_t;
+static uint8_t link_seen;
+static uint32_t link_t;
 
 /* Paints free RAM (end of .bss up to just below the stack top) with 0xAA before main, so the
  * stack's deepest point can be read back (the simavr harness reports it as "stack").
@@ -249,38 +249,44 @@ static void store_key(const uint8_t *key, uint32_t hw)
 
 /* ---- outputs ---- */
 
+/* Each output runs one program at a time, as in the software band: GOAL gives the goal LED
+ * and the motor the goal program, TEST gives the selected outputs the blink program (so it
+ * replaces a goal on them), CLEAR stops both programs of LED and motor. */
+enum { P_NONE = 0, P_GOAL, P_TEST };
+
+typedef struct {
+    uint8_t prog;
+    uint32_t t0;
+} program_t;
+
+static program_t led_p, motor_p, link_p; /* link_p only ever runs P_TEST */
+
+/* Level of a program at now; ends it when done. motor: the goal program pulses. */
+static uint8_t run(program_t *p, uint32_t now, uint8_t motor)
+{
+    uint32_t dt = now - p->t0;
+    if (p->prog == P_GOAL) {
+        if (dt < GOAL_MS)
+            return motor ? (dt % MOTOR_PERIOD_MS) < MOTOR_ON_MS : 1;
+    } else if (p->prog == P_TEST) {
+        if (dt < TEST_MS)
+            return (dt % TEST_PERIOD_MS) < TEST_ON_MS;
+    }
+    p->prog = P_NONE;
+    return 0;
+}
+
 static void outputs(uint32_t now)
 {
-    uint8_t led = 0, motor = 0, link = 0;
-    uint32_t dt;
-    if (goal_on) {
-        dt = now - goal_t0;
-        if (dt >= GOAL_MS) {
-            goal_on = 0;
-        } else {
-            led = 1;
-            motor = (dt % MOTOR_PERIOD_MS) < MOTOR_ON_MS;
-        }
-    }
-    if (!link_seen) {
+    uint8_t led = run(&led_p, now, 0), motor = run(&motor_p, now, 1), link;
+    if (link_p.prog) {
+        link = run(&link_p, now, 0);
+    } else if (!link_seen) {
         link = (now % LINK_PERIOD_MS) < LINK_ON_MS;
     } else if (now - link_t >= LINK_SILENCE_MS) {
         link = ((now - link_t - LINK_SILENCE_MS) % LINK_PERIOD_MS) < LINK_ON_MS;
-    }
-    if (test_mask) {
-        dt = now - test_t0;
-        if (dt >= TEST_MS) {
-            test_mask = 0;
-        } else {
-            /* The selected outputs follow the blink, so it shows even over a lit goal LED. */
-            uint8_t on = (dt % TEST_PERIOD_MS) < TEST_ON_MS;
-            if (test_mask & 1)
-                led = on;
-            if (test_mask & 2)
-                motor = on;
-            if (test_mask & 4)
-                link = on;
-        }
+    } else {
+        link = 0;
     }
     if (led)
         PORTB |= _BV(PIN_GOAL);
@@ -296,6 +302,12 @@ static void outputs(uint32_t now)
         PORTD &= (uint8_t)~_BV(PIN_MOTOR);
 }
 
+static void start(program_t *p, uint8_t prog, uint32_t now)
+{
+    p->prog = prog;
+    p->t0 = now;
+}
+
 static void handle_chunk(void)
 {
     uint32_t now;
@@ -308,14 +320,20 @@ static void handle_chunk(void)
         link_t = now;
     }
     if (res.action == ACT_GOAL) {
-        goal_on = 1;
-        goal_t0 = now;
+        start(&led_p, P_GOAL, now);
+        start(&motor_p, P_GOAL, now);
     } else if (res.action == ACT_CLEAR) {
-        goal_on = 0;
+        led_p.prog = motor_p.prog = P_NONE;
     } else if (res.action == ACT_TEST) {
-        uint8_t p = res.pkt[PKT_HDR];
-        test_mask = p ? (p & 7) : 7;
-        test_t0 = now;
+        uint8_t m = res.pkt[PKT_HDR] & 7;
+        if (!m)
+            m = 7; /* no known bit set: all three */
+        if (m & 1)
+            start(&led_p, P_TEST, now);
+        if (m & 2)
+            start(&motor_p, P_TEST, now);
+        if (m & 4)
+            start(&link_p, P_TEST, now);
     }
     outputs(now); /* LED and motor on before the ACK is even built */
     uart_wait_idle();
