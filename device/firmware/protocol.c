@@ -262,12 +262,15 @@ uint8_t band_build_ack(band_t *b, const band_result_t *res, uint8_t *wire)
     uint8_t body[ACK_BODY], pkt[ACK_PKT_LEN];
     uint8_t mlen = PKT_HDR + ACK_BODY;
     uint16_t crc;
+    uint32_t next;
     size_t w;
     if (res->dropped)
         return 0;
+    /* Saturates like the software band: 2^32 ACKs never come, a wrap would reuse seqs. */
+    next = b->tx_seq == 0xFFFFFFFFUL ? b->tx_seq : b->tx_seq + 1;
     if (b->reserve_tx)
-        b->reserve_tx(b->tx_seq + 1);
-    b->tx_seq++;
+        b->reserve_tx(next);
+    b->tx_seq = next;
     put32(&body[0], res->seq);
     body[4] = res->status;
     put32(&body[5], b->high_water);
