@@ -47,7 +47,7 @@
 #define RES_BLOCK 64
 #define RES_MARGIN 32
 
-#define RING 128 /* power of two; two full frames at any baud rate */
+#define RING 128 /* power of two; about two full frames of backlog while a tag is checked */
 
 static volatile uint8_t ring[RING];
 static volatile uint8_t ring_head, ring_tail;
