@@ -1,4 +1,4 @@
-"""The ``kickopt`` command line: simulate (and, from their modules, band and friends).
+"""kickopt: simulate, solve and audit set-piece kicks, and drive the referee's wristband.
 
 Degrees, m/s and rev/s at the command line; SI and radians inside.
 """
