@@ -12,8 +12,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	@touch $(STAMP)
 
+# The far top corner from a free kick: from a corner it is not a clean goal (the ball arrives
+# at a few degrees to the goal line and clips the frame; `kickopt solve --target top-corner`
+# on the default corner exits 3 and says so), so the first command shows one that is.
 solve: $(STAMP)
-	$(VENV)/bin/kickopt solve --target top-corner
+	$(VENV)/bin/kickopt solve --scenario free-kick --target top-corner
 
 # Debian packages the firmware tests need (gcc-avr, avr-libc, simavr, ...); no-op when present.
 sysdeps:

@@ -46,23 +46,28 @@ def _verdict(ok: bool) -> str:
 
 def corner_2019() -> dict:
     """Seed 000 (banana-kick corner): 29.5 m/s scores, 23 and 35 m/s do not."""
-    scenario = corner(FOOTBALL, "left", 70.0)  # the paper's stadium is 70 m wide
+    # The paper's stadium is 70 m wide. Its frame (x along the goal line, y into the pitch,
+    # z up) is right-handed, so it is ours turned 180 deg about z: its corner is our right
+    # corner (a mirror image, the left corner, would flip its fixed spin axis's Magnus
+    # force). psi = theta = 45 deg: 45 deg into the pitch from the line, our azimuth -45.
+    scenario = corner(FOOTBALL, "right", 70.0)
+    corner_x = 35.0
     rows = []
-    # The paper: psi = theta = 45 deg from its x axis along the goal line, so 45 deg into the
-    # pitch from the line to the goal (our azimuth +45 for the left corner).
-    code, cross, end = _run(np.array([29.5, 23.0, 35.0]), 45.0, 45.0, 0.0, scenario,
+    code, cross, end = _run(np.array([29.5, 23.0, 35.0]), 45.0, -45.0, 0.0, scenario,
                             SeedCorner())
     for speed, c, x, e, claim in zip((29.5, 23.0, 35.0), code, cross, end,
                                      ("goal", "no goal", "no goal"), strict=True):
         label = Outcome(int(c)).label
         where = (f"crosses the goal plane at x {x[0]:+.2f} m, z {x[2]:.2f} m"
-                 if np.isfinite(x[0]) else f"lands at ({e[0]:+.2f}, {e[1]:+.2f}) m")
+                 if np.isfinite(x[0]) else
+                 f"lands at ({e[0]:+.2f}, {e[1]:+.2f}) m: {corner_x - e[0]:.1f} m along the "
+                 f"goal line from the corner (the goal is 31.35-38.65 m), {-e[1]:.1f} m out")
         ok = (label == "goal") == (claim == "goal")
         rows.append({"claim": f"{speed:g} m/s at 45/45 deg: {claim}",
                      "ours": f"seed-corner: {label}; {where}", "verdict": _verdict(ok)})
     # A kick that does score under the paper's model: a grid over speed, elevation, azimuth.
     sp, el, az = np.meshgrid(np.arange(15.0, 40.1, 0.5), np.arange(2.0, 46.0, 1.0),
-                             np.arange(-10.0, 46.0, 2.5), indexing="ij")
+                             np.arange(-45.0, 45.1, 2.5), indexing="ij")
     code, cross, _ = _run(sp, el, az, 0.0, scenario, SeedCorner())
     goals = np.flatnonzero(code == Outcome.GOAL)
     if goals.size:
@@ -75,7 +80,7 @@ def corner_2019() -> dict:
     rows.append({"claim": "(the scoring kick under the paper's model, least speed on a grid)",
                  "ours": kick, "verdict": "not checkable" if not goals.size else "computed"})
     sp, el, az, sd = np.meshgrid(np.arange(15.0, 35.1, 1.0), np.arange(4.0, 40.0, 2.0),
-                                 np.arange(-10.0, 30.1, 2.5), np.array([-8.0, -4.0, 4.0, 8.0]),
+                                 np.arange(-30.0, 10.1, 2.5), np.array([-8.0, -4.0, 4.0, 8.0]),
                                  indexing="ij")
     code, cross, _ = _run(sp, el, az, sd, scenario, Aero.for_ball(FOOTBALL.ball))
     goals = np.flatnonzero(code == Outcome.GOAL)

@@ -30,7 +30,7 @@ from ._flight import default_model, simulate
 from ._integrate import RK4, AbstractIntegrator, Diffrax, Events
 from ._kick import TWO_PI, Kick, launch_state
 from ._models import AbstractModel
-from ._outcome import Outcome, wall_clearance
+from ._outcome import Outcome, opening_margin, wall_clearance, woodwork_distance
 from ._scenario import Scenario
 
 PARAMETERS = ("speed", "elevation", "azimuth", "sidespin", "topspin")
@@ -56,6 +56,10 @@ DAMPING_M2 = 1e-4
 PREFERENCE_STEP = 0.3
 POLISH_ITERATIONS = 4
 MISS_TOLERANCE_M = 1e-3
+# Clean entry (Law 10): the whole ball must pass the line. Named targets are ``clearance``
+# inside the frame at y = 0; half of that is left for the oblique path through the line, so
+# the default requirement is ``clearance / 2`` between the ball and the frame while it enters.
+ENTRY_FRACTION = 0.5
 
 
 class Bounds(NamedTuple):
@@ -111,6 +115,7 @@ class SolveResult(NamedTuple):
         crossed: whether it crossed the goal plane.
         iterations: L-BFGS iterations of the chosen start plus Gauss-Newton polish steps.
         search_miss_m: the best stage-1 miss over all starts (coarse integrator), m.
+        entry_margin_m: :func:`entry_margin` of the polished crossing, m.
     """
 
     kick: Kick
@@ -119,6 +124,43 @@ class SolveResult(NamedTuple):
     crossed: Array
     iterations: Int[Array, ""]
     search_miss_m: Float[Array, ""]
+    entry_margin_m: Float[Array, ""]
+
+
+@jax.custom_jvp
+def _finite_tangent(x):
+    return x
+
+
+@_finite_tangent.defjvp
+def _finite_tangent_jvp(primals, tangents):
+    # The woodwork distance is a Euclidean norm: its derivative is NaN where the path touches
+    # a box (distance 0), and 0 * NaN would poison the whole Jacobian row.
+    (x,), (t,) = primals, tangents
+    return x, jnp.where(jnp.isfinite(t), t, 0.0)
+
+
+def entry_margin(position_m, velocity_mps, scenario: Scenario):
+    """How cleanly a crossing enters: the least gap between the ball and the frame, m.
+
+    The smaller of the clean-entry opening margin where the centre reaches ``y = r`` (the
+    whole ball over the line; :func:`kickopt._outcome.classify`) and the woodwork distance
+    minus the radius (:func:`kickopt._outcome.woodwork_distance`). Positive: a clean goal with
+    that much room; negative: the ball clips a post or the bar, or is wide or over.
+
+    Arguments:
+        position_m, velocity_mps: ball centre and velocity where it crosses ``y = 0``.
+        scenario: the goal and ball.
+
+    Returns:
+        The margin, m (differentiable where the crossing moves forward, ``vy > 0``).
+    """
+    r = scenario.ball_radius_m
+    vy = jnp.maximum(velocity_mps[1], 1e-3)
+    behind = position_m + (r / vy) * velocity_mps
+    opening = opening_margin(behind[0], behind[2], scenario)
+    wood = woodwork_distance(position_m, velocity_mps.at[1].set(vy), scenario) - r
+    return jnp.minimum(_finite_tangent(opening), _finite_tangent(wood))
 
 
 def _kick(p):
@@ -154,8 +196,8 @@ def _flight_terms(p, scenario, model, integrator):
     return state[:6], crossed, gap
 
 
-def _residual(p, target, clearance_m, scenario, model, integrator):
-    """Miss (x, z), shortfall before the line, wall-clearance violation; all in metres."""
+def _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model, integrator):
+    """Miss (x, z), shortfall, wall-clearance and clean-entry violations; all in metres."""
     state, crossed, gap = _flight_terms(p, scenario, model, integrator)
     position = state[:3]
     # A ball that lands short has no crossing point to compare: its landing x and
@@ -164,7 +206,11 @@ def _residual(p, target, clearance_m, scenario, model, integrator):
     dx = position[0] - target[0]
     dz = position[2] - target[1]  # the landing z = r: a ball that lands is always far off
     wall = jnp.minimum(gap - clearance_m - WALL_MARGIN_M, 0.0)
-    return jnp.stack([dx, dz, short, wall]), gap
+    # Clean entry: a hinge on the entry margin, only once the ball crosses (a landing state
+    # has no entry to judge; the shortfall term then pulls it to the line first).
+    entry = jnp.where(crossed, entry_margin(position, state[3:6], scenario), entry_m)
+    clean = entry_weight * jnp.minimum(entry - entry_m - WALL_MARGIN_M, 0.0)
+    return jnp.stack([dx, dz, short, wall, clean]), gap
 
 
 def _effort(p):
@@ -234,14 +280,15 @@ def _projected_newton(u, res_fn, pref_fn, free, iterations, step):
 
 
 @eqx.filter_jit
-def _solve(starts, free, fixed, bounds, target, clearance_m, eps, sigma, robust,
-           scenario, model, integrator):
+def _solve(starts, free, fixed, bounds, target, clearance_m, entry_m, entry_weight, eps, sigma,
+           robust, scenario, model, integrator):
     search = RK4(step_s=SEARCH_STEP_S, t_max_s=min(SEARCH_T_MAX_S, integrator.t_max_s))
     polish = _polish_integrator(integrator)
 
     def res_u(u, integ):
         p = _params(u, free, fixed, bounds)
-        return _residual(p, target, clearance_m, scenario, model, integ)[0]
+        return _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model,
+                         integ)[0]
 
     def pref_u(u):
         p = _params(u, free, fixed, bounds)
@@ -284,7 +331,8 @@ def _solve(starts, free, fixed, bounds, target, clearance_m, eps, sigma, robust,
     state, crossed, gap = _flight_terms(p, scenario, model, polish)
     position = state[:3]
     miss = jnp.hypot(position[0] - target[0], position[2] - target[1])
-    return p, miss, gap, crossed, k1[best] + k2, misses
+    entry = entry_margin(position, state[3:6], scenario)
+    return p, miss, gap, crossed, k1[best] + k2, misses, entry
 
 
 def _starts(scenario: Scenario, target, fixed: Float[Array, 5], free, bounds: Bounds,
@@ -325,6 +373,7 @@ def solve(
     prefer: str = "effort",
     noise: Noise | None = None,
     clearance_m: float = 0.05,
+    entry_clearance_m: float | None = 0.025,
     num_starts: int = 8,
     num_noise_samples: int = 32,
     seed: int = 0,
@@ -343,6 +392,9 @@ def solve(
             under ``noise``) among the kicks that hit the target.
         noise: execution noise for ``robust`` (default :class:`Noise`).
         clearance_m: required gap over a free kick's wall, m.
+        entry_clearance_m: required :func:`entry_margin` (the ball enters this far from the
+            posts and bar, the whole ball over the line), m; ``None`` searches for the target
+            alone (the result may then be woodwork: see :func:`kickopt.simulate`).
         num_starts: multi-start batch size.
         num_noise_samples: Monte Carlo samples (common random numbers) in the robust objective.
         seed: PRNG seed of those samples.
@@ -370,12 +422,15 @@ def solve(
         eps = jax.random.normal(jax.random.PRNGKey(seed), (num_noise_samples, 5), dtype=float)
     else:
         eps = jnp.zeros((1, 5), dtype=float)
-    p, miss, gap, crossed, iterations, search_miss = _solve(
+    # Traced numbers, not static: switching the entry constraint off does not recompile.
+    entry_m = jnp.asarray(0.0 if entry_clearance_m is None else entry_clearance_m, dtype=float)
+    entry_weight = jnp.asarray(0.0 if entry_clearance_m is None else 1.0, dtype=float)
+    p, miss, gap, crossed, iterations, search_miss, entry = _solve(
         starts, jnp.asarray(free_mask), fixed_p, bounds, target,
-        jnp.asarray(clearance_m, dtype=float), eps, noise.sigma(), prefer == "robust",
-        scenario, model, integrator,
+        jnp.asarray(clearance_m, dtype=float), entry_m, entry_weight, eps, noise.sigma(),
+        prefer == "robust", scenario, model, integrator,
     )
-    return SolveResult(_kick(p), miss, gap, crossed, iterations, search_miss)
+    return SolveResult(_kick(p), miss, gap, crossed, iterations, jnp.min(search_miss), entry)
 
 
 @eqx.filter_jit

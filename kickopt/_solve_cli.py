@@ -111,10 +111,20 @@ def run_solve(args: argparse.Namespace) -> int:
     model = build_model(args, scenario)
     integrator = build_integrator(args)
 
+    import jax.numpy as jnp
+
     from ._flight import simulate
     from ._kick import Kick
-    from ._outcome import Outcome
-    from ._solve import Noise, default_bounds, p_goal, solve, tolerances
+    from ._outcome import Outcome, opening_margin
+    from ._solve import (
+        ENTRY_FRACTION,
+        Noise,
+        default_bounds,
+        entry_margin,
+        p_goal,
+        solve,
+        tolerances,
+    )
     from ._targets import resolve_target
 
     target = resolve_target(args.target, scenario, args.clearance, args.side)
@@ -125,10 +135,20 @@ def run_solve(args: argparse.Namespace) -> int:
                                 values["sidespin"], values["topspin"])
     bounds = default_bounds(args.max_speed, args.min_speed, args.max_spin)
     wall_clearance = args.clearance if scenario.wall is not None else 0.0
+    entry_req = ENTRY_FRACTION * args.clearance
+    target_margin = float(opening_margin(jnp.asarray(target.x_m), jnp.asarray(target.z_m),
+                                         scenario))
+    if target_margin < entry_req:
+        print(f"kickopt solve: {target.name} ({target.x_m:+.3f}, {target.z_m:.3f}) m is not a "
+              f"clean goal: a ball centred there is {target_margin:+.3f} m inside the "
+              f"clean-entry opening (needs >= {entry_req:g} m, half --clearance); move the "
+              "target or lower --clearance", file=sys.stderr)
+        return EXIT_UNREACHABLE
+    kw = dict(free=free, fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
+              clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
     start = time.perf_counter()
-    result = solve(scenario, (target.x_m, target.z_m), model, integrator, free=free,
-                   fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
-                   clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
+    result = solve(scenario, (target.x_m, target.z_m), model, integrator,
+                   entry_clearance_m=entry_req, **kw)
     kick = result.kick
     # Never trust the search: the answer is what `simulate` says about the returned kick.
     flight = simulate(kick, scenario, model, integrator, save_samples=args.plot is not None)
@@ -138,24 +158,19 @@ def run_solve(args: argparse.Namespace) -> int:
     miss = math.hypot(cx - target.x_m, cz - target.z_m) if crossed else math.inf
     gap = float(flight.wall_clearance_m)
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
-    if not (crossed and miss <= 1e-3 and wall_ok):
-        over = (f" over a {float(scenario.wall.height_m):.2f} m wall with {wall_clearance:g} m "
-                "clearance" if scenario.wall is not None else "")
-        best = f"best miss {miss:.3f} m" if crossed else "the best kick does not reach the line"
-        hint = "raise --max-speed or --max-spin, or free topspin"
-        if "topspin" in free:
-            hint = "raise --max-speed or --max-spin, or move the target"
-        print(f"kickopt solve: no kick up to {args.max_speed:g} m/s reaches {target.name} "
-              f"({target.x_m:+.3f}, {target.z_m:.3f}) m{over}: {best}; {hint}", file=sys.stderr)
+    entry = (float(entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
+                                scenario)) if crossed else -math.inf)
+    goal = int(flight.outcome) == Outcome.GOAL and entry >= entry_req - 1e-4
+    if not (crossed and miss <= 1e-3 and wall_ok and goal):
+        why = _unreachable(args, scenario, model, integrator, target, free, kw, miss, crossed,
+                           wall_clearance)
+        print(f"kickopt solve: {why}", file=sys.stderr)
         return EXIT_UNREACHABLE
     outcome = Outcome(int(flight.outcome)).label
     prob = p_goal(kick, scenario, model, noise, seed=args.seed, clearance_m=wall_clearance)
     tol = tolerances(kick, scenario, model, free, clearance_m=wall_clearance)
     units = kick.to_cli_units()
     notes = list(target.notes)
-    if outcome != "goal":
-        notes.append(f"the target is hit but the simulated ball is {outcome.upper()}, not a "
-                     "goal (Law 10: the whole ball over the line, touching no post or bar)")
     if model.name == "seed-corner":
         notes.append("seed-corner ignores spin: its spin axis is fixed by gamma = 83 deg; its "
                      "K implies a ball radius of 0.22 m")
@@ -194,7 +209,8 @@ def run_solve(args: argparse.Namespace) -> int:
         ("crossing", f"x {cx:+.4f} m, z {cz:.4f} m at t = {float(flight.crossing_t_s):.3f} s"),
         ("miss", f"{miss * 1e3:.4f} mm"),
         ("outcome", outcome.upper()),
-        ("frame clearance", f"{float(flight.margin_m):+.3f} m inside the clean-entry opening"),
+        ("frame clearance", f"{float(flight.margin_m):+.3f} m inside the clean-entry opening; "
+                            f"{entry:+.3f} m while entering (required {entry_req:g} m)"),
     ]
     if scenario.wall is not None:
         rows.append(("wall clearance", f"{gap:+.3f} m (required {wall_clearance:g} m)"))
@@ -204,7 +220,7 @@ def run_solve(args: argparse.Namespace) -> int:
     ]
     for name, t in tol.items():
         window = ("none: the kick itself does not score" if t["minus"] is None else
-                  f"-{t['minus']:.2f} / +{t['plus']:.2f} {t['unit']}")
+                  f"-{abs(t['minus']):.2f} / +{abs(t['plus']):.2f} {t['unit']}")
         rows.append((f"tolerance {name}", window))
     rows += [("prefer", args.prefer), ("free", ", ".join(free)),
              ("iterations", str(report["iterations"])),
@@ -219,6 +235,70 @@ def run_solve(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"plot written to {args.plot}")
     return 0
+
+
+def _unreachable(args, scenario, model, integrator, target, free, kw, miss, crossed,
+                 wall_clearance) -> str:
+    """Why no clean goal was found: the one line for exit code 3."""
+    import numpy as np
+
+    from ._flight import simulate
+    from ._solve import solve
+
+    over = (f" over a {float(scenario.wall.height_m):.2f} m wall with {wall_clearance:g} m "
+            "clearance" if scenario.wall is not None else "")
+    kind = scenario.name.split("-")[0] if scenario.name.startswith("corner") else scenario.name
+    # Is the target reachable at all, clean entry aside? Same compiled program (the entry
+    # constraint is a traced weight), so this costs one more search, no compilation.
+    hit = solve(scenario, (target.x_m, target.z_m), model, integrator, entry_clearance_m=None,
+                **kw)
+    flight = simulate(hit.kick, scenario, model, integrator)
+    p = np.asarray(flight.crossing_position_m)
+    v = np.asarray(flight.crossing_velocity_mps)
+    hit_miss = (math.hypot(p[0] - target.x_m, p[2] - target.z_m) if bool(flight.crossed)
+                else math.inf)
+    wall_ok = scenario.wall is None or float(flight.wall_clearance_m) >= wall_clearance - 1e-6
+    if hit_miss <= 1e-3 and wall_ok:
+        # It hits the target but not cleanly: say where the straight path through the line
+        # (y from -line - r to r) comes closest to the frame.
+        r, d = float(scenario.ball_radius_m), float(scenario.line_width_m)
+        half, height = 0.5 * float(scenario.goal_width_m), float(scenario.goal_height_m)
+        ys = np.linspace(-d - r, r, 401)
+        path = p[None, :] + (ys / v[1])[:, None] * v[None, :]
+        # The posts and bar as in kickopt._outcome.woodwork_distance: right, left, bar.
+        boxes = [((half, -d, 0.0), (half + d, 0.0, height + d)),
+                 ((-half - d, -d, 0.0), (-half, 0.0, height + d)),
+                 ((-half - d, -d, height), (half + d, 0.0, height + d))]
+        first = []
+        for lo, hi in boxes:
+            gap = np.maximum(np.maximum(np.asarray(lo) - path, path - np.asarray(hi)), 0.0)
+            touch = np.flatnonzero(np.sqrt(np.sum(gap * gap, axis=1)) < r)
+            first.append(touch[0] if touch.size else ys.size)
+        box = int(np.argmin(first))
+        if first[box] == ys.size:  # touches nothing: wide of or over the opening behind
+            behind = p + (r / v[1]) * v
+            box = 2 if height - r - behind[2] < half - r - abs(behind[0]) else (
+                0 if behind[0] > 0 else 1)
+        if box == 2:
+            part = "the bar"
+        else:
+            ball_x = float(scenario.ball_position_m[0])
+            post_x = 1.0 if box == 0 else -1.0
+            part = (("the far post" if post_x != np.sign(ball_x) else "the near post")
+                    if abs(ball_x) > 0.5 else f"the {'right' if box == 0 else 'left'} post")
+        angle = math.degrees(math.atan2(v[1], abs(v[0])))
+        hint = ("try --target centre or --scenario free-kick" if kind == "corner" else
+                "move the target inside the frame")
+        return (f"no kick up to {args.max_speed:g} m/s puts a {kind} into {target.name} as a "
+                f"clean goal{over}: it arrives at {angle:.0f} deg to the goal line and clips "
+                f"{part}; {hint}")
+    best = (f"best miss {miss:.3f} m" if crossed and math.isfinite(miss) else
+            "the best kick does not reach the line")
+    hint = "raise --max-speed or --max-spin, or free topspin"
+    if "topspin" in free:
+        hint = "raise --max-speed or --max-spin, or move the target"
+    return (f"no kick up to {args.max_speed:g} m/s reaches {target.name} "
+            f"({target.x_m:+.3f}, {target.z_m:.3f}) m{over}: {best}; {hint}")
 
 
 def run_reproduce(args: argparse.Namespace) -> int:

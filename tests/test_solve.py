@@ -44,11 +44,29 @@ def test_solve_compiles_once(penalty_vacuum):
 def test_corner_aero_round_trip_and_cli(capsys):
     scenario = k.corner()
     model = k.Aero.for_ball(k.FOOTBALL.ball)
-    for target in [(3.5, 2.28), (0.0, 1.5)]:
-        res = k.solve(scenario, target, model)
-        flight = k.simulate(res.kick, scenario, model)
-        x, _, z = (float(v) for v in flight.crossing_position_m)
-        assert math.hypot(x - target[0], z - target[1]) <= 1e-3
+    # Target alone (no clean-entry constraint): the far top corner is hit, but not cleanly.
+    res = k.solve(scenario, (3.5, 2.28), model, entry_clearance_m=None)
+    flight = k.simulate(res.kick, scenario, model)
+    x, _, z = (float(v) for v in flight.crossing_position_m)
+    assert math.hypot(x - 3.5, z - 2.28) <= 1e-3
+    assert int(flight.outcome) == k.Outcome.WOODWORK
+    # With it (the default), a reachable target is a clean goal with room to spare.
+    res = k.solve(scenario, (0.0, 1.5), model)
+    flight = k.simulate(res.kick, scenario, model)
+    x, _, z = (float(v) for v in flight.crossing_position_m)
+    assert math.hypot(x, z - 1.5) <= 1e-3
+    assert int(flight.outcome) == k.Outcome.GOAL
+    assert float(_solve.entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
+                                     scenario)) >= 0.025 - 1e-4
+    # The far top corner from a corner is not a clean goal: exit 3, one line, why.
+    code = main(["solve", "--target", "top-corner"])
+    out, err = capsys.readouterr()
+    assert code == 3 and out == ""
+    assert "puts a corner into top-corner as a clean goal" in err and "clips" in err
+    assert err.count("\n") == 1
+    # A target that is not itself a clean goal is refused before any search.
+    assert main(["solve", "--scenario", "futsal-penalty", "--target", "band"]) == 3
+    assert "is not a clean goal" in capsys.readouterr().err
     # Unreachable: no 12 m/s kick gets a corner to the goal.
     code = main(["solve", "--target", "centre", "--max-speed", "12", "--json"])
     err = capsys.readouterr().err
