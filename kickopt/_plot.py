@@ -11,8 +11,9 @@ from ._flight import Flight
 from ._scenario import Scenario
 
 
-def _atomic_savefig(fig, path: str) -> None:
-    # Write beside the target and rename, so an interrupted run never leaves half a PNG.
+def atomic_savefig(fig, path: str) -> None:
+    """Save a figure as PNG beside ``path`` and rename it there, so that an interrupted run
+    never leaves half a file."""
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".kickopt-", suffix=".png", dir=directory)
     os.close(fd)
@@ -24,32 +25,26 @@ def _atomic_savefig(fig, path: str) -> None:
         raise
 
 
-def plot_flight(flight: Flight, scenario: Scenario, path: str, title: str = "") -> None:
-    """Save a PNG with a top view and a side view of the flight.
+def draw_views(top, side, flight: Flight, scenario: Scenario) -> None:
+    """Draw the top view (x, y) and side view (y, z) of a flight on two matplotlib axes.
 
     Arguments:
+        top, side: the axes.
         flight: a flight simulated with ``save_samples=True``.
-        scenario: its scenario.
-        path: output PNG path (written atomically).
-        title: figure title.
+        scenario: its scenario (goal frame, wall).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     sol = flight.solution
     t = np.asarray(sol.sample_t_s)
-    keep = np.isfinite(t)
-    pts = np.asarray(sol.samples)[keep][:, :3]
-    start = np.asarray(scenario.ball_position_m)[None]
-    end = np.asarray(flight.end_position_m)[None]
-    pts = np.concatenate([start, pts[np.asarray(t[keep]) < float(flight.end_t_s)], end])
+    keep = np.isfinite(t) & (t < float(flight.end_t_s))
+    pts = np.concatenate([np.asarray(scenario.ball_position_m)[None],
+                          np.asarray(sol.samples)[keep][:, :3],
+                          np.asarray(flight.end_position_m)[None]])
     half = float(scenario.goal_width_m) / 2
     height = float(scenario.goal_height_m)
     d = float(scenario.line_width_m)
 
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
     top.plot(pts[:, 0], pts[:, 1], "-", color="tab:blue", label="ball centre")
     top.plot([-half - d, half + d], [0, 0], "k-", lw=1)
     top.add_patch(plt.Rectangle((-half - d, -d), d, d, color="k"))
@@ -81,8 +76,26 @@ def plot_flight(flight: Flight, scenario: Scenario, path: str, title: str = "") 
     side.set_ylabel("z (m)")
     side.set_title("side view")
     side.legend(loc="best", fontsize=8)
+
+
+def plot_flight(flight: Flight, scenario: Scenario, path: str, title: str = "") -> None:
+    """Save a PNG with a top view and a side view of the flight.
+
+    Arguments:
+        flight: a flight simulated with ``save_samples=True``.
+        scenario: its scenario.
+        path: output PNG path (written atomically).
+        title: figure title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
+    draw_views(top, side, flight, scenario)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    _atomic_savefig(fig, path)
+    atomic_savefig(fig, path)
     plt.close(fig)
