@@ -196,9 +196,15 @@ def _flight_terms(p, scenario, model, integrator):
     return state[:6], crossed, gap
 
 
+# Jitted so that each of its many uses inside `_solve` (search, Jacobians, polish, robust
+# samples) reuses one traced program instead of tracing the integrator again: tracing, not
+# XLA, was most of a warm-cache `kickopt solve`.
+_flight_terms_traced = eqx.filter_jit(_flight_terms)
+
+
 def _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model, integrator):
     """Miss (x, z), shortfall, wall-clearance and clean-entry violations; all in metres."""
-    state, crossed, gap = _flight_terms(p, scenario, model, integrator)
+    state, crossed, gap = _flight_terms_traced(p, scenario, model, integrator)
     position = state[:3]
     # A ball that lands short has no crossing point to compare: its landing x and
     # shortfall y < 0 (corner balls start beside the line, so y alone says little) count.
@@ -223,7 +229,7 @@ def _smooth_p_goal(p, eps, sigma, scenario, model, integrator, clearance_m):
     half, height = 0.5 * scenario.goal_width_m - r, scenario.goal_height_m - r
 
     def one(e):
-        state, crossed, gap = _flight_terms(p + sigma * e, scenario, model, integrator)
+        state, crossed, gap = _flight_terms_traced(p + sigma * e, scenario, model, integrator)
         position = state[:3]
         inside = jnp.minimum(half - jnp.abs(position[0]), height - position[2])
         score = jax.nn.sigmoid(inside / SMOOTH_MARGIN_M) * jax.nn.sigmoid(gap / SMOOTH_MARGIN_M)
@@ -328,7 +334,7 @@ def _solve(starts, free, fixed, bounds, target, clearance_m, entry_m, entry_weig
 
     u, _, k2 = jax.lax.while_loop(polish_cond, polish_step, (u, res_u(u, polish), jnp.asarray(0)))
     p = _params(u, free, fixed, bounds)
-    state, crossed, gap = _flight_terms(p, scenario, model, polish)
+    state, crossed, gap = _flight_terms_traced(p, scenario, model, polish)
     position = state[:3]
     miss = jnp.hypot(position[0] - target[0], position[2] - target[1])
     entry = entry_margin(position, state[3:6], scenario)
