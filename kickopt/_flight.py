@@ -59,13 +59,17 @@ def default_model(scenario: Scenario) -> Aero:
     return Aero.for_ball(get_preset(scenario.preset).ball)
 
 
-def flight_from_solution(sol: Solution, kick: Kick, scenario: Scenario) -> Flight:
+def flight_from_solution(
+    sol: Solution, kick: Kick, scenario: Scenario, model: AbstractModel | None = None
+) -> Flight:
     """Judge an integrated flight.
 
     Arguments:
         sol: the integrator's solution with the scenario's planes (goal plane first).
         kick: the kick (for the launch line).
         scenario: the scenario.
+        model: the flight's model, for the acceleration that bends the path across the line
+            (Law 10 and woodwork checks); without it the path there is taken straight.
 
     Returns:
         The :class:`Flight`.
@@ -75,6 +79,7 @@ def flight_from_solution(sol: Solution, kick: Kick, scenario: Scenario) -> Fligh
     # `where` would poison gradients.
     state = jnp.where(crossed, sol.plane_state[0], sol.end_state)
     position, velocity = state[:3], state[3:6]
+    accel = None if model is None else model.vector_field(sol.plane_t_s[0], state)[3:6]
     if scenario.wall is not None:
         wall_state = jnp.where(sol.plane_crossed[1], sol.plane_state[1], sol.end_state)
         gap = wall_clearance(wall_state[:3], scenario.wall, scenario.ball_radius_m)
@@ -88,7 +93,7 @@ def flight_from_solution(sol: Solution, kick: Kick, scenario: Scenario) -> Fligh
     offset = position[:2] - scenario.ball_position_m[:2]
     nan = jnp.nan
     return Flight(
-        outcome=classify(crossed, position, velocity, gap, scenario),
+        outcome=classify(crossed, position, velocity, gap, scenario, accel),
         margin_m=margin,
         crossed=crossed,
         crossing_t_s=sol.plane_t_s[0],
@@ -111,7 +116,7 @@ def simulate_unjitted(kick, scenario, model, integrator, save_samples=False) -> 
     y0 = launch_state(kick, scenario.ball_position_m)
     events = Events(planes=scenario.planes, ground_z_m=scenario.ball_radius_m)
     sol = integrator.solve(model, y0, events, save_samples=save_samples)
-    return flight_from_solution(sol, kick, scenario)
+    return flight_from_solution(sol, kick, scenario, model)
 
 
 _simulate = eqx.filter_jit(simulate_unjitted)

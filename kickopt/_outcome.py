@@ -57,20 +57,26 @@ def _box_distance(points, lo, hi):
 
 
 def woodwork_distance(
-    position_m: Float[Array, "3"], velocity_mps: Float[Array, "3"], scenario: Scenario
+    position_m: Float[Array, "3"],
+    velocity_mps: Float[Array, "3"],
+    scenario: Scenario,
+    accel_mps2: Float[Array, "3"] | None = None,
 ) -> Float[Array, ""]:
     """Least distance from the ball centre to the posts and bar while crossing the line.
 
-    The path through the slab ``-w_line - r <= y <= r`` is taken straight along the crossing
-    velocity (over those ~0.35 m the Magnus bend is under a millimetre). Posts and bar are
-    boxes ``w_line`` thick behind the inner faces ``x = ±W/2`` and the underside ``z = H``.
-    Distance to a convex box is convex along a line, so a golden-section search per box finds
-    its minimum (to about a micrometre).
+    The path through the slab ``-w_line - r <= y <= r`` is the second-order expansion about
+    the crossing, ``p + v τ + a τ²/2`` with ``τ`` from ``(-w_line - r)/v_y`` to ``r/v_y``:
+    a ball that grazes the line travels metres inside that slab, and gravity bends it by
+    decimetres there (exact for the vacuum model). Posts and bar are boxes ``w_line`` thick
+    behind the inner faces ``x = ±W/2`` and the underside ``z = H``. Distance to a convex box
+    is convex along a line and nearly so along this short arc, so a golden-section search per
+    box finds its minimum (to about a micrometre).
 
     Arguments:
         position_m: ball centre where it crosses ``y = 0``.
         velocity_mps: its velocity there.
         scenario: the goal and ball.
+        accel_mps2: its acceleration there (default zero: a straight path).
 
     Returns:
         The least distance, m; the ball touches the woodwork where it is below the radius.
@@ -92,14 +98,16 @@ def woodwork_distance(
             jnp.stack([half + d, zero, height + d]),
         ]
     )
-    direction = velocity_mps / velocity_mps[1]
+    accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
 
-    def dist(y):  # y: (3,) one path parameter per box
-        return _box_distance(position_m + y[:, None] * direction, lo, hi)
+    def dist(tau):  # tau: (3,) one time offset per box
+        tau = tau[:, None]
+        return _box_distance(position_m + tau * velocity_mps + 0.5 * tau * tau * accel, lo, hi)
 
     ratio = 0.5 * (math.sqrt(5.0) - 1.0)
-    a = jnp.full((3,), -d - r)
-    b = jnp.full((3,), r)
+    tau_front, tau_back = (-d - r) / velocity_mps[1], r / velocity_mps[1]
+    a = jnp.full((3,), tau_front)
+    b = jnp.full((3,), tau_back)
     c, e = b - ratio * (b - a), a + ratio * (b - a)
     def golden_step(_, carry):
         a, b, c, e, fc, fe = carry
@@ -111,7 +119,7 @@ def woodwork_distance(
 
     # A loop, not an unrolled Python for: it keeps the compiled program (and compile time) small.
     *_, fc, fe = jax.lax.fori_loop(0, 30, golden_step, (a, b, c, e, dist(c), dist(e)))
-    ends = jnp.minimum(dist(jnp.full((3,), -d - r)), dist(jnp.full((3,), r)))
+    ends = jnp.minimum(dist(jnp.full((3,), tau_front)), dist(jnp.full((3,), tau_back)))
     return jnp.min(jnp.minimum(jnp.minimum(fc, fe), ends))
 
 
@@ -141,6 +149,7 @@ def classify(
     velocity_mps: Float[Array, 3],
     wall_gap_m: Float[Array, ""],
     scenario: Scenario,
+    accel_mps2: Float[Array, "3"] | None = None,
 ) -> Int[Array, ""]:
     """The :class:`Outcome` code of a flight.
 
@@ -149,17 +158,20 @@ def classify(
         position_m, velocity_mps: ball centre and velocity at that crossing.
         wall_gap_m: :func:`wall_clearance` (``+inf`` without a wall or wall crossing).
         scenario: the goal and ball.
+        accel_mps2: acceleration at the crossing (default zero), for the path past the line.
 
     Returns:
         Integer outcome code.
     """
     r = scenario.ball_radius_m
     # Law 10: the whole ball must pass the whole line, i.e. the centre reaches y = r.
-    behind = position_m + (r / velocity_mps[1]) * velocity_mps
+    accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
+    tau = r / velocity_mps[1]
+    behind = position_m + tau * velocity_mps + 0.5 * tau * tau * accel
     clean = (jnp.abs(behind[0]) <= 0.5 * scenario.goal_width_m - r) & (
         behind[2] <= scenario.goal_height_m - r
     )
-    touches = woodwork_distance(position_m, velocity_mps, scenario) < r
+    touches = woodwork_distance(position_m, velocity_mps, scenario, accel) < r
     outside_posts = jnp.abs(position_m[0]) > 0.5 * scenario.goal_width_m
     code = jnp.select(
         [wall_gap_m < 0.0, ~crossed, touches, clean, outside_posts],

@@ -111,11 +111,27 @@ def test_woodwork_distance_matches_brute_force_sampling():
     r, d, half, h = 0.11, 0.12, 3.66, 2.44
     lo = np.array([[half, -d, 0], [-half - d, -d, 0], [-half - d, -d, h]])
     hi = np.array([[half + d, 0, h + d], [-half, 0, h + d], [half + d, 0, h + d]])
-    for _ in range(20):
+    for i in range(30):
         p = np.array([rng.uniform(-4.2, 4.2), 0.0, rng.uniform(0.1, 2.9)])
-        v = np.array([rng.uniform(-15, 15), rng.uniform(8, 30), rng.uniform(-5, 5)])
-        ys = np.linspace(-d - r, r, 20001)
-        pts = p + (ys / v[1])[:, None] * v
+        v = np.array([rng.uniform(-15, 15), rng.uniform(1.5, 30), rng.uniform(-5, 5)])
+        # Straight paths, then bent ones (gravity plus drag and Magnus of a fast ball).
+        a = np.zeros(3) if i < 10 else np.array([rng.uniform(-8, 8), rng.uniform(-8, 0), -9.81])
+        tau = np.linspace((-d - r) / v[1], r / v[1], 20001)[:, None]
+        pts = p + tau * v + 0.5 * tau * tau * a
         brute = np.asarray(_box_distance(pts[:, None, :], lo[None], hi[None])).min()
-        got = float(woodwork_distance(jnp.asarray(p), jnp.asarray(v), scenario))
+        got = float(woodwork_distance(jnp.asarray(p), jnp.asarray(v), scenario, jnp.asarray(a)))
         assert got == pytest.approx(brute, abs=2e-5)
+
+
+def test_grazing_entry_path_is_bent_by_gravity():
+    # A vacuum ball crossing at 5 deg to the line travels 3.8 m in the line's slab; the judged
+    # path must be the parabola (exact in vacuum), not the tangent line.
+    from kickopt._outcome import woodwork_distance
+
+    scenario = ko.penalty()
+    p = jnp.array([0.5, 0.0, 2.20])
+    v = jnp.array([17.0 * math.cos(math.radians(5)), 17.0 * math.sin(math.radians(5)), -1.5])
+    straight = float(woodwork_distance(p, v, scenario))
+    bent = float(woodwork_distance(p, v, scenario, jnp.array([0.0, 0.0, -9.81])))
+    # Going back in time the straight line overestimates the height, so it reaches the bar.
+    assert straight < 0.11 < bent
