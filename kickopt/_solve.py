@@ -140,7 +140,7 @@ def _finite_tangent_jvp(primals, tangents):
     return x, jnp.where(jnp.isfinite(t), t, 0.0)
 
 
-def entry_margin(position_m, velocity_mps, scenario: Scenario):
+def entry_margin(position_m, velocity_mps, scenario: Scenario, accel_mps2=None):
     """How cleanly a crossing enters: the least gap between the ball and the frame, m.
 
     The smaller of the clean-entry opening margin where the centre reaches ``y = r`` (the
@@ -151,15 +151,19 @@ def entry_margin(position_m, velocity_mps, scenario: Scenario):
     Arguments:
         position_m, velocity_mps: ball centre and velocity where it crosses ``y = 0``.
         scenario: the goal and ball.
+        accel_mps2: acceleration there (default zero), for the path bent across the line as
+            :func:`kickopt._outcome.classify` judges it.
 
     Returns:
         The margin, m (differentiable where the crossing moves forward, ``vy > 0``).
     """
     r = scenario.ball_radius_m
     vy = jnp.maximum(velocity_mps[1], 1e-3)
-    behind = position_m + (r / vy) * velocity_mps
+    accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
+    tau = r / vy
+    behind = position_m + tau * velocity_mps + 0.5 * tau * tau * accel
     opening = opening_margin(behind[0], behind[2], scenario)
-    wood = woodwork_distance(position_m, velocity_mps.at[1].set(vy), scenario) - r
+    wood = woodwork_distance(position_m, velocity_mps.at[1].set(vy), scenario, accel) - r
     return jnp.minimum(_finite_tangent(opening), _finite_tangent(wood))
 
 
@@ -193,7 +197,7 @@ def _flight_terms(p, scenario, model, integrator):
         gap = jnp.where(sol.plane_crossed[1], gap, 10.0)
     else:
         gap = jnp.asarray(10.0, state.dtype)
-    return state[:6], crossed, gap
+    return state, crossed, gap
 
 
 # Jitted so that each of its many uses inside `_solve` (search, Jacobians, polish, robust
@@ -214,7 +218,8 @@ def _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model, in
     wall = jnp.minimum(gap - clearance_m - WALL_MARGIN_M, 0.0)
     # Clean entry: a hinge on the entry margin, only once the ball crosses (a landing state
     # has no entry to judge; the shortfall term then pulls it to the line first).
-    entry = jnp.where(crossed, entry_margin(position, state[3:6], scenario), entry_m)
+    accel = model.vector_field(0.0, state)[3:6]
+    entry = jnp.where(crossed, entry_margin(position, state[3:6], scenario, accel), entry_m)
     clean = entry_weight * jnp.minimum(entry - entry_m - WALL_MARGIN_M, 0.0)
     return jnp.stack([dx, dz, short, wall, clean]), gap
 
@@ -337,7 +342,7 @@ def _solve(starts, free, fixed, bounds, target, clearance_m, entry_m, entry_weig
     state, crossed, gap = _flight_terms_traced(p, scenario, model, polish)
     position = state[:3]
     miss = jnp.hypot(position[0] - target[0], position[2] - target[1])
-    entry = entry_margin(position, state[3:6], scenario)
+    entry = entry_margin(position, state[3:6], scenario, model.vector_field(0.0, state)[3:6])
     return p, miss, gap, crossed, k1[best] + k2, misses, entry
 
 

@@ -158,8 +158,12 @@ def run_solve(args: argparse.Namespace) -> int:
     miss = math.hypot(cx - target.x_m, cz - target.z_m) if crossed else math.inf
     gap = float(flight.wall_clearance_m)
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
-    entry = (float(entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
-                                scenario)) if crossed else -math.inf)
+    if crossed:
+        accel = model.vector_field(0.0, flight.solution.plane_state[0])[3:6]
+        entry = float(entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
+                                   scenario, accel))
+    else:
+        entry = -math.inf
     goal = int(flight.outcome) == Outcome.GOAL and entry >= entry_req - 1e-4
     if not (crossed and miss <= 1e-3 and wall_ok and goal):
         why = _unreachable(args, scenario, model, integrator, target, free, kw, miss, crossed,
