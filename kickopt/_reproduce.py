@@ -40,6 +40,12 @@ def _run(speeds, elevations_deg, azimuths_deg, sidespins_rps, scenario, model):
     return np.asarray(code), np.asarray(cross), np.asarray(end)
 
 
+
+def _least_speed_goal(code, speeds) -> int | None:
+    """Flat index of the slowest scoring kick on a grid, or None when none scores."""
+    goals = np.flatnonzero(code == Outcome.GOAL)
+    return int(goals[np.argmin(np.ravel(speeds)[goals])]) if goals.size else None
+
 def _verdict(ok: bool) -> str:
     return "holds" if ok else "does not hold"
 
@@ -69,23 +75,21 @@ def corner_2019() -> dict:
     sp, el, az = np.meshgrid(np.arange(15.0, 40.1, 0.5), np.arange(2.0, 46.0, 1.0),
                              np.arange(-45.0, 45.1, 2.5), indexing="ij")
     code, cross, _ = _run(sp, el, az, 0.0, scenario, SeedCorner())
-    goals = np.flatnonzero(code == Outcome.GOAL)
-    if goals.size:
-        i = goals[np.argmin(np.ravel(sp)[goals])]
+    i = _least_speed_goal(code, sp)
+    if i is not None:
         kick = (f"{np.ravel(sp)[i]:g} m/s, elevation {np.ravel(el)[i]:g} deg, azimuth "
                 f"{np.ravel(az)[i]:+g} deg, spin axis fixed (gamma 83 deg): crosses at x "
                 f"{cross[i][0]:+.2f} m, z {cross[i][2]:.2f} m")
     else:
         kick = "no kick on the grid scores"
     rows.append({"claim": "(the scoring kick under the paper's model, least speed on a grid)",
-                 "ours": kick, "verdict": "not checkable" if not goals.size else "computed"})
+                 "ours": kick, "verdict": "not checkable" if i is None else "computed"})
     sp, el, az, sd = np.meshgrid(np.arange(15.0, 35.1, 1.0), np.arange(4.0, 40.0, 2.0),
                                  np.arange(-30.0, 10.1, 2.5), np.array([-8.0, -4.0, 4.0, 8.0]),
                                  indexing="ij")
     code, cross, _ = _run(sp, el, az, sd, scenario, Aero.for_ball(FOOTBALL.ball))
-    goals = np.flatnonzero(code == Outcome.GOAL)
-    if goals.size:
-        i = goals[np.argmin(np.ravel(sp)[goals])]
+    i = _least_speed_goal(code, sp)
+    if i is not None:
         real = (f"aero: {np.ravel(sp)[i]:g} m/s, elevation {np.ravel(el)[i]:g} deg, azimuth "
                 f"{np.ravel(az)[i]:+g} deg, sidespin {np.ravel(sd)[i]:+g} rev/s: crosses at x "
                 f"{cross[i][0]:+.2f} m, z {cross[i][2]:.2f} m")
