@@ -40,11 +40,11 @@ def _run(speeds, elevations_deg, azimuths_deg, sidespins_rps, scenario, model):
     return np.asarray(code), np.asarray(cross), np.asarray(end)
 
 
-
 def _least_speed_goal(code, speeds) -> int | None:
     """Flat index of the slowest scoring kick on a grid, or None when none scores."""
     goals = np.flatnonzero(code == Outcome.GOAL)
     return int(goals[np.argmin(np.ravel(speeds)[goals])]) if goals.size else None
+
 
 def _verdict(ok: bool) -> str:
     return "holds" if ok else "does not hold"
