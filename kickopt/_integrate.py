@@ -62,6 +62,27 @@ class Solution(NamedTuple):
     samples: Float[Array, "N 9"]
 
 
+def event_matrix(events: Events, dtype) -> tuple[Float[Array, "E 9"], Float[Array, " E"]]:
+    """The event functions as an affine map of the state: ``values = A @ state + c``.
+
+    Arguments:
+        events: the planes and the ground height.
+        dtype: floating dtype of the state.
+
+    Returns:
+        ``(A, c)`` for the planes, then the apex (``-v_z``), then the ground
+        (``ground_z - z``).
+    """
+    planes = events.planes.astype(dtype)
+    num_planes = planes.shape[0]
+    a = jnp.zeros((num_planes + 2, 9), dtype)
+    a = a.at[:num_planes, :3].set(planes[:, :3]).at[num_planes, 5].set(-1.0)
+    a = a.at[num_planes + 1, 2].set(-1.0)
+    c = jnp.concatenate([-planes[:, 3], jnp.stack([jnp.zeros((), dtype),
+                                                   jnp.asarray(events.ground_z_m, dtype)])])
+    return a, c
+
+
 def event_values(state: Float[Array, 9], events: Events) -> Float[Array, " E"]:
     """Event functions, each rising through zero at its event: planes, apex, ground.
 
@@ -72,12 +93,8 @@ def event_values(state: Float[Array, 9], events: Events) -> Float[Array, " E"]:
     Returns:
         ``[n_i · p - c_i for each plane, -v_z, ground_z - z]``.
     """
-    position, velocity = state[:3], state[3:6]
-    planes = events.planes.astype(state.dtype)
-    plane_values = planes[:, :3] @ position - planes[:, 3]
-    return jnp.concatenate(
-        [plane_values, jnp.stack([-velocity[2], events.ground_z_m - position[2]])]
-    )
+    a, c = event_matrix(events, state.dtype)
+    return a @ state + c
 
 
 def _hermite(s, h, y0, f0, y1, f1):
@@ -149,12 +166,17 @@ class RK4(AbstractIntegrator):
         step_s: the step, s.
         t_max_s: the longest flight, s.
         newton_iterations: Newton iterations per event root.
+        unroll_stages: write the four stages out in the step (about twice the vectorised
+            throughput of large batches) instead of looping over them (one copy of the vector
+            field in the program: compiles 2-3x faster, which is what a single solve or a
+            CLI call waits for).
     """
 
     # 10 ms: the crossing error is then ~1e-8 m (benchmarks/README.md); 40 ms still meets 1 mm.
     step_s: float = eqx.field(static=True, default=0.01)
     t_max_s: float = eqx.field(static=True, default=5.0)
     newton_iterations: int = eqx.field(static=True, default=6)
+    unroll_stages: bool = eqx.field(static=True, default=False)
 
     name: ClassVar[str] = "rk4"
 
@@ -169,13 +191,30 @@ class RK4(AbstractIntegrator):
         num_events = events.planes.shape[0] + 2
         zeros_e9 = jnp.zeros((num_events, 9), y0.dtype)
 
+        stage_a = jnp.asarray([0.0, 0.5, 0.5, 1.0], y0.dtype) * h
+        stage_w = jnp.asarray([1.0, 2.0, 2.0, 1.0], y0.dtype) * (h / 6.0)
+
+        def advance(y, f):
+            if self.unroll_stages:
+                k2 = field(y + 0.5 * h * f)
+                k3 = field(y + 0.5 * h * k2)
+                k4 = field(y + h * k3)
+                y1 = y + (h / 6.0) * (f + 2.0 * k2 + 2.0 * k3 + k4)
+                return y1, field(y1)
+
+            def stage(carry, coefficients):
+                total, k_prev = carry
+                a, w = coefficients
+                k_i = field(y + a * k_prev)
+                return (total + w * k_i, k_i), None
+
+            (total, _), _ = jax.lax.scan(stage, (jnp.zeros_like(y), jnp.zeros_like(y)),
+                                         (stage_a, stage_w))
+            return y + total, f
+
         def step(carry, index):
             y, f, done, found, brackets = carry
-            k2 = field(y + 0.5 * h * f)
-            k3 = field(y + 0.5 * h * k2)
-            k4 = field(y + h * k3)
-            y1 = y + (h / 6.0) * (f + 2.0 * k2 + 2.0 * k3 + k4)
-            f1 = field(y1)
+            y1, f1 = advance(y, f)
             g0, g1 = event_values(y, events), event_values(y1, events)
             crossing = (g0 <= 0.0) & (g1 > 0.0) & ~found & ~done
             t0 = index * h
@@ -198,29 +237,46 @@ class RK4(AbstractIntegrator):
             return (y_next, f_next, done_next, found, brackets), out
 
         init_brackets = (jnp.zeros(num_events, y0.dtype), zeros_e9, zeros_e9)
-        init = (y0, field(y0), jnp.array(False), jnp.zeros(num_events, bool), init_brackets)
+        # The compact step recomputes the first stage, so it carries no vector field.
+        f0 = field(y0) if self.unroll_stages else jnp.zeros_like(y0)
+        init = (y0, f0, jnp.array(False), jnp.zeros(num_events, bool), init_brackets)
         (y_last, _, landed, found, brackets), out = jax.lax.scan(
             step, init, jnp.arange(self.num_steps, dtype=y0.dtype)
         )
 
-        def locate(bracket, k):
-            t0, b0, b1 = bracket
-            c0, c1 = field(b0), field(b1)
+        # Every event function is affine in the state, so on a step's cubic Hermite
+        # interpolant it is a scalar cubic in s: Newton on that cubic is a handful of scalar
+        # operations per event instead of interpolating all nine components each iteration.
+        t0, b0, b1 = brackets
+        c0, c1 = jnp.split(jax.vmap(field)(jnp.concatenate([b0, b1])), 2)
+        a_mat, c_vec = event_matrix(events, y0.dtype)
+        g0 = jnp.sum(a_mat * b0, axis=1) + c_vec
+        g1 = jnp.sum(a_mat * b1, axis=1) + c_vec
+        d0 = h * jnp.sum(a_mat * c0, axis=1)
+        d1 = h * jnp.sum(a_mat * c1, axis=1)
 
-            def g(s):
-                return event_values(_hermite(s, h, b0, c0, b1, c1), events)[k]
+        def cubic(s, g0, g1, d0, d1):
+            s2 = s * s
+            value = ((2 * s2 * s - 3 * s2 + 1) * g0 + (s2 * s - 2 * s2 + s) * d0
+                     + (-2 * s2 * s + 3 * s2) * g1 + (s2 * s - s2) * d1)
+            slope = ((6 * s2 - 6 * s) * g0 + (3 * s2 - 4 * s + 1) * d0
+                     + (-6 * s2 + 6 * s) * g1 + (3 * s2 - 2 * s) * d1)
+            return value, slope
 
-            g_start, g_end = g(jnp.zeros((), y0.dtype)), g(jnp.ones((), y0.dtype))
-            s = jnp.clip(g_start / (g_start - g_end + 1e-300), 0.0, 1.0)
-            def newton(_, s):
-                value, slope = jax.jvp(g, (s,), (jnp.ones_like(s),))
-                return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
+        def newton(s, coefficients):
+            value, slope = cubic(s, *coefficients)
+            return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
 
-            # A loop rather than unrolled: a smaller program compiles faster.
-            s = jax.lax.fori_loop(0, self.newton_iterations, newton, s)
-            return t0 + s * h, _hermite(s, h, b0, c0, b1, c1)
-
-        event_t, event_state = jax.vmap(locate)(brackets, jnp.arange(num_events))
+        # Iterate without derivatives (in a loop: one copy in the program), then take one
+        # Newton step with them: at the root that step carries the exact implicit derivative
+        # ds = -dg / g'(s).
+        coefficients = (g0, g1, d0, d1)
+        frozen = jax.lax.stop_gradient(coefficients)
+        s = jnp.clip(frozen[0] / (frozen[0] - frozen[1] + 1e-300), 0.0, 1.0)
+        s = jax.lax.fori_loop(0, self.newton_iterations, lambda _, s: newton(s, frozen), s)
+        s = newton(s, coefficients)
+        event_t = t0 + s * h
+        event_state = jax.vmap(_hermite, in_axes=(0, None, 0, 0, 0, 0))(s, h, b0, c0, b1, c1)
         event_t = jnp.where(found, event_t, jnp.nan)
         end_t = jnp.where(landed, event_t[-1], self.num_steps * h)
         end_state = jnp.where(landed, event_state[-1], y_last)
