@@ -68,8 +68,9 @@ def flight_from_solution(
         sol: the integrator's solution with the scenario's planes (goal plane first).
         kick: the kick (for the launch line).
         scenario: the scenario.
-        model: the flight's model, for the acceleration that bends the path across the line
-            (Law 10 and woodwork checks); without it the path there is taken straight.
+        model: the flight's model; given, the path across the line (Law 10 and woodwork
+            checks) bends with the acceleration at the crossing (``sol.plane_rate``),
+            without it the path there is taken straight.
 
     Returns:
         The :class:`Flight`.
@@ -79,7 +80,9 @@ def flight_from_solution(
     # `where` would poison gradients.
     state = jnp.where(crossed, sol.plane_state[0], sol.end_state)
     position, velocity = state[:3], state[3:6]
-    accel = None if model is None else model.vector_field(sol.plane_t_s[0], state)[3:6]
+    # The integrator's rate at the crossing is the model's acceleration there: no further
+    # evaluation of the model in the program.
+    accel = None if model is None else jnp.where(crossed, sol.plane_rate[0][3:6], 0.0)
     if scenario.wall is not None:
         wall_state = jnp.where(sol.plane_crossed[1], sol.plane_state[1], sol.end_state)
         gap = wall_clearance(wall_state[:3], scenario.wall, scenario.ball_radius_m)

@@ -41,6 +41,8 @@ class Solution(NamedTuple):
         plane_crossed: whether each plane was crossed before the flight ended.
         plane_t_s: crossing time of each plane (NaN where not crossed), s.
         plane_state: state at each crossing (NaN where not crossed).
+        plane_rate: d(state)/dt at each crossing (NaN where not crossed): the acceleration
+            there without another evaluation of the model.
         apex_t_s: time of the highest point (0 if the ball never rises), s.
         apex_state: state at the apex.
         landed: whether the ball touched the ground before ``t_max``.
@@ -53,6 +55,7 @@ class Solution(NamedTuple):
     plane_crossed: Bool[Array, " P"]
     plane_t_s: Float[Array, " P"]
     plane_state: Float[Array, "P 9"]
+    plane_rate: Float[Array, "P 9"]
     apex_t_s: Float[Array, ""]
     apex_state: Float[Array, 9]
     landed: Bool[Array, ""]
@@ -97,6 +100,17 @@ def event_values(state: Float[Array, 9], events: Events) -> Float[Array, " E"]:
     return a @ state + c
 
 
+def _hermite_rate(s, h, y0, f0, y1, f1):
+    # Time derivative of `_hermite`: third-order accurate.
+    s2 = s * s
+    return (
+        (6 * s2 - 6 * s) * y0 / h
+        + (3 * s2 - 4 * s + 1) * f0
+        + (-6 * s2 + 6 * s) * y1 / h
+        + (3 * s2 - 2 * s) * f1
+    )
+
+
 def _hermite(s, h, y0, f0, y1, f1):
     # Cubic Hermite interpolant of the state on a step, using the vector field at both ends:
     # fourth-order accurate, like the RK4 step itself.
@@ -137,8 +151,9 @@ class AbstractIntegrator(eqx.Module):
     name: ClassVar[str] = "abstract"
 
 
-def _split(event_t, event_state, num_planes, y0, end_t_s, end_state, landed, sample_t, samples):
-    """Assemble a Solution from per-event times and states (planes, apex, ground)."""
+def _split(event_t, event_state, event_rate, num_planes, y0, end_t_s, end_state, landed,
+           sample_t, samples):
+    """Assemble a Solution from per-event times, states and rates (planes, apex, ground)."""
     crossed = jnp.isfinite(event_t[:num_planes]) & (event_t[:num_planes] <= end_t_s)
     nan = jnp.nan
     apex_found = jnp.isfinite(event_t[num_planes])
@@ -146,6 +161,7 @@ def _split(event_t, event_state, num_planes, y0, end_t_s, end_state, landed, sam
         plane_crossed=crossed,
         plane_t_s=jnp.where(crossed, event_t[:num_planes], nan),
         plane_state=jnp.where(crossed[:, None], event_state[:num_planes], nan),
+        plane_rate=jnp.where(crossed[:, None], event_rate[:num_planes], nan),
         apex_t_s=jnp.where(apex_found, event_t[num_planes], 0.0),
         apex_state=jnp.where(apex_found, event_state[num_planes], y0),
         landed=landed,
@@ -277,6 +293,8 @@ class RK4(AbstractIntegrator):
         s = newton(s, coefficients)
         event_t = t0 + s * h
         event_state = jax.vmap(_hermite, in_axes=(0, None, 0, 0, 0, 0))(s, h, b0, c0, b1, c1)
+        event_rate = jax.vmap(_hermite_rate, in_axes=(0, None, 0, 0, 0, 0))(s, h, b0, c0, b1,
+                                                                             c1)
         event_t = jnp.where(found, event_t, jnp.nan)
         end_t = jnp.where(landed, event_t[-1], self.num_steps * h)
         end_state = jnp.where(landed, event_state[-1], y_last)
@@ -284,9 +302,8 @@ class RK4(AbstractIntegrator):
             sample_t, samples = out
         else:
             sample_t, samples = jnp.zeros((0,), y0.dtype), jnp.zeros((0, 9), y0.dtype)
-        return _split(
-            event_t, event_state, num_events - 2, y0, end_t, end_state, landed, sample_t, samples
-        )
+        return _split(event_t, event_state, event_rate, num_events - 2, y0, end_t, end_state,
+                      landed, sample_t, samples)
 
 
 class Diffrax(AbstractIntegrator):
@@ -388,9 +405,9 @@ class Diffrax(AbstractIntegrator):
         (t_end, y_end, fired, event_t, event_state, _, sample_t, samples), _ = jax.lax.scan(
             stage, init, None, length=num_events
         )
-        return _split(
-            event_t, event_state, num_events - 2, y0, t_end, y_end, fired[-1], sample_t, samples
-        )
+        event_rate = jax.vmap(lambda y: model.vector_field(0.0, y))(event_state)
+        return _split(event_t, event_state, event_rate, num_events - 2, y0, t_end, y_end,
+                      fired[-1], sample_t, samples)
 
 
 INTEGRATORS = ("rk4", "diffrax")

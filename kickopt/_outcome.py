@@ -52,17 +52,20 @@ def opening_margin(
 
 
 def _box_distance(points, lo, hi):
-    gap = jnp.maximum(jnp.maximum(lo - points, points - hi), 0.0)
-    return jnp.sqrt(jnp.sum(gap * gap, axis=-1))
+    # Signed: minus the depth inside a box, so that a path through a post still has a
+    # gradient pointing out of it; the floor keeps the derivative finite on the surface.
+    gap = jnp.maximum(lo - points, points - hi)
+    outside = jnp.sqrt(jnp.sum(jnp.maximum(gap, 0.0) ** 2, axis=-1) + 1e-18)
+    return jnp.where(jnp.all(gap <= 0.0, axis=-1), jnp.max(gap, axis=-1), outside)
 
 
-def woodwork_distance(
+def woodwork_distances(
     position_m: Float[Array, "3"],
     velocity_mps: Float[Array, "3"],
     scenario: Scenario,
     accel_mps2: Float[Array, "3"] | None = None,
 ) -> Float[Array, ""]:
-    """Least distance from the ball centre to the posts and bar while crossing the line.
+    """Least distance from the ball centre to each post and the bar while crossing the line.
 
     The path through the slab ``-w_line - r <= y <= r`` is the second-order expansion about
     the crossing, ``p + v τ + a τ²/2`` with ``τ`` from ``(-w_line - r)/v_y`` to ``r/v_y``:
@@ -79,7 +82,8 @@ def woodwork_distance(
         accel_mps2: its acceleration there (default zero: a straight path).
 
     Returns:
-        The least distance, m; the ball touches the woodwork where it is below the radius.
+        The least signed distances (negative inside) to the right post, the left post and
+        the bar, m; the ball touches the woodwork where one is below the radius.
     """
     r, d = scenario.ball_radius_m, scenario.line_width_m
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
@@ -120,7 +124,29 @@ def woodwork_distance(
     # A loop, not an unrolled Python for: it keeps the compiled program (and compile time) small.
     *_, fc, fe = jax.lax.fori_loop(0, 30, golden_step, (a, b, c, e, dist(c), dist(e)))
     ends = jnp.minimum(dist(jnp.full((3,), tau_front)), dist(jnp.full((3,), tau_back)))
-    return jnp.min(jnp.minimum(jnp.minimum(fc, fe), ends))
+    return jnp.minimum(jnp.minimum(fc, fe), ends)
+
+
+def woodwork_distance(
+    position_m: Float[Array, "3"],
+    velocity_mps: Float[Array, "3"],
+    scenario: Scenario,
+    accel_mps2: Float[Array, "3"] | None = None,
+) -> Float[Array, ""]:
+    """Least distance from the ball centre to the posts and bar while crossing the line.
+
+    The least of :func:`woodwork_distances`.
+
+    Arguments:
+        position_m: ball centre where it crosses ``y = 0``.
+        velocity_mps: its velocity there.
+        scenario: the goal and ball.
+        accel_mps2: its acceleration there (default zero: a straight path).
+
+    Returns:
+        The least distance, m; the ball touches the woodwork where it is below the radius.
+    """
+    return jnp.min(woodwork_distances(position_m, velocity_mps, scenario, accel_mps2))
 
 
 def wall_clearance(position_m: Float[Array, 3], wall: Wall, radius_m) -> Float[Array, ""]:

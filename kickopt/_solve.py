@@ -1,16 +1,22 @@
 """The inverse problem: find the kick whose goal-plane crossing lands on a target.
 
-Everything runs inside one ``jit``. Each free parameter is mapped to an unbounded variable by
-a logistic (``p = lo + (hi - lo) sigmoid(u)``), so the bounds always hold. The search is a
-projected Gauss-Newton iteration in a ``lax.while_loop``, batched over several starts with
-``vmap``, on RK4 at 50 ms steps: minimum-norm steps drive the miss (and any wall-clearance
-violation) to zero while a decaying gradient step on the preference, projected onto the
-Jacobian's null space, slides along the solution manifold towards least effort (speed^2 and
-spin^2) or highest smoothed P(goal) under execution noise (Monte Carlo, common random
-numbers). Jacobians are forward mode (five unknowns). The best start is polished on the
-caller's integrator. (optax L-BFGS with a zoom line search was measured first: 40
-iterations took 7.8 s and a minute to compile on this problem, most starts stalling at the
-non-smooth crossed/short switch, so it is not used.)
+The search is one ``jit``: each free parameter is mapped to an unbounded variable by a
+logistic (``p = lo + (hi - lo) sigmoid(u)``), so the bounds always hold, and several starts
+run at once under ``vmap``, each a ``lax.while_loop`` on RK4 at 50 ms steps (within a
+micrometre of the default 10 ms steps at the goal line). Far from the target the steps are
+Gauss-Newton (minimum-norm, Levenberg-Marquardt damped) on the miss; near it they are
+sequential quadratic programming: the preference (least effort: speed^2 + spin^2, or the
+highest smoothed P(goal) under execution noise) is minimised subject to hitting the target,
+with a BFGS model of the Lagrangian's curvature, the wall and clean-entry clearances as
+inequality constraints in an active set, and exact forward-mode Jacobians of the crossing
+through the integrator. The best start is the preferred one among those that converged.
+
+Why not optax: the problem is a root of two equations in four unknowns plus a preference on
+the solution set, not a minimisation; L-BFGS (``optax.lbfgs`` with its zoom line search) on
+the squared miss needs tens of line-search evaluations per step and stalls where the ball
+switches from crossing the line to falling short (``benchmarks/README.md``, "Inverse solve":
+``kickopt.solve_lbfgs`` is kept, measured side by side). DESIGN.md names optax; this module
+uses it where it is the better tool, and says so with numbers where it is not.
 
 The caller verifies the result with :func:`kickopt.simulate`; nothing here reports a goal.
 """
@@ -24,42 +30,60 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
-from ._flight import default_model, simulate
-from ._integrate import RK4, AbstractIntegrator, Diffrax, Events
+from ._flight import default_model, simulate_unjitted
+from ._integrate import RK4, AbstractIntegrator
 from ._kick import TWO_PI, Kick, launch_state
 from ._models import AbstractModel
-from ._outcome import Outcome, opening_margin, wall_clearance, woodwork_distance
+from ._outcome import Outcome, wall_clearance, woodwork_distances
 from ._scenario import Scenario
+from ._shooting import shoot
 
 PARAMETERS = ("speed", "elevation", "azimuth", "sidespin", "topspin")
 PREFERENCES = ("effort", "robust")
 
-# Search and polish-Jacobian integrator: the flight's time scales (drag ~2.5 s, spin decay
-# 8 s) are long, so RK4 at 50 ms steps is within a micrometre of 2 ms steps at the goal line
-# (measured on corners) for 40x fewer sequential steps, which is what a CPU scan costs.
-SEARCH_STEP_S = 0.05
-SEARCH_T_MAX_S = 3.5
-# Polish on the caller's step grid but only this long: identical steps, so the crossing is
-# bit-for-bit the one `simulate` finds, as long as it happens before this time.
-POLISH_T_MAX_S = 3.5
-# Scales that make the stage-1 objective dimensionless.
-MISS_SCALE_M = 0.05
+# The flight's time scales (drag ~2.5 s, spin decay 8 s) are long: RK4 at 50 ms steps is
+# within a micrometre of 10 ms steps at the goal line (tests/test_solve.py measures the round
+# trip), for 5x fewer sequential steps, which is what a CPU scan costs.
+SEARCH_STEP_S = 0.1
+# The search lets the ball fly on through the ground: the crossing point then moves smoothly
+# as a kick falls short (its z goes below the ball radius) instead of jumping to "no crossing".
+NO_GROUND_Z_M = -1e3
+# Scales that make the preference dimensionless.
 SPEED_SCALE_MPS = 20.0
 SPIN_SCALE_RADPS = TWO_PI * 10.0
-WALL_MARGIN_M = 0.005  # aim this far beyond the required wall clearance
+# The search aims this far beyond each required clearance, so that a converged kick that sits
+# on a constraint still meets it after the caller's integrator re-judges it.
+CONSTRAINT_SLACK_M = 0.005
+# An inequality constraint joins the active set within this distance of its bound.
+ACTIVE_BAND_M = 0.03
 SMOOTH_MARGIN_M = 0.03  # logistic width that turns "inside the opening" into a probability
-SEARCH_ITERATIONS = 40
-# Levenberg-Marquardt damping of the search steps (m^2; J J^T is of order 1 m^2).
+SEARCH_ITERATIONS = 60
+GIVE_UP_ITERATIONS = 20
+RESTORE_ITERATIONS = 5
+# Gauss-Newton far from the target (metres of residual), SQP within it.
+NEAR_M = 0.05
+# A tangential step may leave the constraints by this much (the next normal step, Newton's
+# method, returns quadratically).
+STRAY_M = 0.05
+# Levenberg-Marquardt damping of the Gauss-Newton steps (m^2; J J^T is of order 1 m^2).
 DAMPING_M2 = 1e-4
-PREFERENCE_STEP = 0.3
-POLISH_ITERATIONS = 4
+# Largest step in the unbounded variables (a logistic unit is a quarter of the range).
+MAX_STEP = 0.5
+CONVERGED_MISS_M = 1e-7
+INITIAL_RADIUS = 0.3
+MAX_RADIUS = 1.0
+RADIUS_SHRINK, RADIUS_GROW = 0.5, 1.5
+MAX_CURVATURE = 1e3
+CONVERGED_STEP = 1e-5
 MISS_TOLERANCE_M = 1e-3
 # Clean entry (Law 10): the whole ball must pass the line. Named targets are ``clearance``
 # inside the frame at y = 0; half of that is left for the oblique path through the line, so
 # the default requirement is ``clearance / 2`` between the ball and the frame while it enters.
 ENTRY_FRACTION = 0.5
+# Temperature of the search's soft minimum over the frame's edges, m.
+SOFTMIN_M = 0.001
 
 
 class Bounds(NamedTuple):
@@ -109,62 +133,76 @@ class SolveResult(NamedTuple):
     """What :func:`solve` found (not yet verified: see :func:`kickopt.simulate`).
 
     Attributes:
-        kick: the polished kick.
-        miss_m: distance of its crossing from the target in the goal plane (polish integrator).
+        kick: the chosen kick.
+        miss_m: distance of its crossing from the target in the goal plane (search
+            integrator), m.
         wall_clearance_m: gap over/around the wall (+inf without one), m.
         crossed: whether it crossed the goal plane.
-        iterations: L-BFGS iterations of the chosen start plus Gauss-Newton polish steps.
-        search_miss_m: the best stage-1 miss over all starts (coarse integrator), m.
-        entry_margin_m: :func:`entry_margin` of the polished crossing, m.
+        iterations: iterations of the chosen start.
+        search_miss_m: the miss of every start, m.
+        entry_margin_m: :func:`entry_margin` of its crossing, m.
+        preference: the chosen start's preference value (effort, or -log smoothed P(goal)).
     """
 
     kick: Kick
     miss_m: Float[Array, ""]
     wall_clearance_m: Float[Array, ""]
-    crossed: Array
+    crossed: Bool[Array, ""]
     iterations: Int[Array, ""]
-    search_miss_m: Float[Array, ""]
+    search_miss_m: Float[Array, " S"]
     entry_margin_m: Float[Array, ""]
+    preference: Float[Array, ""]
 
 
-@jax.custom_jvp
-def _finite_tangent(x):
-    return x
-
-
-@_finite_tangent.defjvp
-def _finite_tangent_jvp(primals, tangents):
-    # The woodwork distance is a Euclidean norm: its derivative is NaN where the path touches
-    # a box (distance 0), and 0 * NaN would poison the whole Jacobian row.
-    (x,), (t,) = primals, tangents
-    return x, jnp.where(jnp.isfinite(t), t, 0.0)
-
-
-def entry_margin(position_m, velocity_mps, scenario: Scenario, accel_mps2=None):
-    """How cleanly a crossing enters: the least gap between the ball and the frame, m.
+def entry_margin(
+    position_m: Float[Array, "3"],
+    velocity_mps: Float[Array, "3"],
+    scenario: Scenario,
+    accel_mps2: Float[Array, "3"] | None = None,
+) -> Float[Array, ""]:
+    """How cleanly a crossing enters: the least room between the ball and the frame, m.
 
     The smaller of the clean-entry opening margin where the centre reaches ``y = r`` (the
-    whole ball over the line; :func:`kickopt._outcome.classify`) and the woodwork distance
-    minus the radius (:func:`kickopt._outcome.woodwork_distance`). Positive: a clean goal with
-    that much room; negative: the ball clips a post or the bar, or is wide or over.
+    whole ball over the line) and the woodwork distance minus the radius, both on the path
+    :func:`kickopt._outcome.classify` follows (``p + v τ + a τ²/2`` about the crossing).
+    Positive: a clean goal with that much room; negative: the ball clips a post or the bar,
+    or is wide or over.
 
     Arguments:
         position_m, velocity_mps: ball centre and velocity where it crosses ``y = 0``.
         scenario: the goal and ball.
-        accel_mps2: acceleration there (default zero), for the path bent across the line as
-            :func:`kickopt._outcome.classify` judges it.
+        accel_mps2: acceleration there (default zero).
 
     Returns:
-        The margin, m (differentiable where the crossing moves forward, ``vy > 0``).
+        The margin, m.
     """
+    return jnp.min(_entry_room(position_m, velocity_mps, scenario, accel_mps2))
+
+
+def _entry_room(position_m, velocity_mps, scenario, accel_mps2=None):
+    """Room to each edge of the opening behind the line (2) and to each post and the bar."""
     r = scenario.ball_radius_m
     vy = jnp.maximum(velocity_mps[1], 1e-3)
+    velocity = velocity_mps.at[1].set(vy)
     accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
     tau = r / vy
-    behind = position_m + tau * velocity_mps + 0.5 * tau * tau * accel
-    opening = opening_margin(behind[0], behind[2], scenario)
-    wood = woodwork_distance(position_m, velocity_mps.at[1].set(vy), scenario, accel) - r
-    return jnp.minimum(_finite_tangent(opening), _finite_tangent(wood))
+    behind = position_m + tau * velocity + 0.5 * tau * tau * accel
+    # |x| smoothed at the centre line, where no edge is near.
+    abs_x = jnp.sqrt(behind[0] ** 2 + 1e-6)
+    opening = jnp.stack([0.5 * scenario.goal_width_m - r - abs_x,
+                         scenario.goal_height_m - r - behind[2]])
+    return jnp.concatenate([opening, woodwork_distances(position_m, velocity, scenario,
+                                                        accel) - r])
+
+
+def _smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
+    """A smooth lower bound of :func:`entry_margin` (within ``SOFTMIN_M log 5``) for search.
+
+    The hard minimum's kinks, where the nearest edge changes, would stall the quasi-Newton
+    steps.
+    """
+    room = _entry_room(position_m, velocity_mps, scenario, accel_mps2)
+    return -SOFTMIN_M * jax.nn.logsumexp(-room / SOFTMIN_M)
 
 
 def _kick(p):
@@ -182,168 +220,302 @@ def _unbounded(p, bounds):
     return jnp.log(s) - jnp.log1p(-s)
 
 
-def _flight_terms(p, scenario, model, integrator):
-    """Crossing point (or landing point), crossed flag and wall gap of a kick."""
-    kick = _kick(p)
-    events = Events(scenario.planes, scenario.ball_radius_m)
-    sol = integrator.solve(model, launch_state(kick, scenario.ball_position_m), events)
-    crossed = sol.plane_crossed[0]
-    # Finite stand-ins where there is no crossing: NaN in either branch of a `where` would
-    # poison the gradient.
-    state = jnp.where(crossed, sol.plane_state[0], sol.end_state)
+class _Problem(eqx.Module):
+    """What a search needs besides the unknowns: all numbers traced, so none recompiles."""
+
+    free: Bool[Array, " 5"]
+    fixed: Float[Array, " 5"]
+    bounds: Bounds
+    target: Float[Array, " 2"]
+    wall_m: Float[Array, ""]  # required gap over the wall, plus the slack
+    entry_m: Float[Array, ""]  # required entry margin, plus the slack
+    entry_weight: Float[Array, ""]  # 0 switches the clean-entry constraint off
+    eps: Float[Array, "N 5"]  # common random numbers of the robust objective
+    sigma: Float[Array, " 5"]
+    scenario: Scenario
+    model: AbstractModel
+    step_s: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+
+
+def _crossing(p, problem: _Problem):
+    """Goal-plane crossing (or end) state and rate, whether it crossed, and the wall gap."""
+    scenario = problem.scenario
+    hits = shoot(problem.model, launch_state(_kick(p), scenario.ball_position_m),
+                 scenario.planes, problem.step_s, problem.max_steps)
+    crossed = hits.crossed[0]
+    state, rate = hits.state[0], hits.rate[0]
     if scenario.wall is not None:
-        wall_state = jnp.where(sol.plane_crossed[1], sol.plane_state[1], sol.end_state)
-        gap = wall_clearance(wall_state[:3], scenario.wall, scenario.ball_radius_m)
-        gap = jnp.where(sol.plane_crossed[1], gap, 10.0)
+        gap = wall_clearance(hits.state[1, :3], scenario.wall, scenario.ball_radius_m)
+        # A ball that has not reached the wall's plane is not over it; one that never does
+        # (it fell short of the goal plane too) is judged by its shortfall instead.
+        gap = jnp.where(hits.crossed[1], gap, 10.0)
     else:
         gap = jnp.asarray(10.0, state.dtype)
-    return state, crossed, gap
+    return state, rate, crossed, gap
 
 
-# Jitted so that each of its many uses inside `_solve` (search, Jacobians, polish, robust
-# samples) reuses one traced program instead of tracing the integrator again: tracing, not
-# XLA, was most of a warm-cache `kickopt solve`.
-_flight_terms_traced = eqx.filter_jit(_flight_terms)
+class _Terms(NamedTuple):
+    """A kick's constraint values (equalities, then inequalities >= 0) and its crossing."""
+
+    values: Array
+    state: Array
+    crossed: Array
+    gap: Array
+    entry: Array
 
 
-def _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model, integrator):
-    """Miss (x, z), shortfall, wall-clearance and clean-entry violations; all in metres."""
-    state, crossed, gap = _flight_terms_traced(p, scenario, model, integrator)
+def _constraints(p, problem: _Problem) -> _Terms:
+    """Equalities (miss x, miss z, shortfall) and inequalities (wall, entry), m."""
+    state, rate, crossed, gap = _crossing(p, problem)
     position = state[:3]
-    # A ball that lands short has no crossing point to compare: its landing x and
-    # shortfall y < 0 (corner balls start beside the line, so y alone says little) count.
+    # A ball that never reaches the line (within the search's t_max) has no crossing point:
+    # its end point's x, z and shortfall y < 0 stand in.
     short = jnp.where(crossed, 0.0, position[1])
-    dx = position[0] - target[0]
-    dz = position[2] - target[1]  # the landing z = r: a ball that lands is always far off
-    wall = jnp.minimum(gap - clearance_m - WALL_MARGIN_M, 0.0)
-    # Clean entry: a hinge on the entry margin, only once the ball crosses (a landing state
-    # has no entry to judge; the shortfall term then pulls it to the line first).
-    accel = model.vector_field(0.0, state)[3:6]
-    entry = jnp.where(crossed, entry_margin(position, state[3:6], scenario, accel), entry_m)
-    clean = entry_weight * jnp.minimum(entry - entry_m - WALL_MARGIN_M, 0.0)
-    return jnp.stack([dx, dz, short, wall, clean]), gap
+    # Judged as if the ball crossed at the target: at a solution that is the same, and on the
+    # way it makes the constraint one on the direction of arrival alone. (Taken at the actual
+    # crossing, a target near a post makes it nearly a copy of the miss in x, and the two
+    # near-parallel constraints stall the steps.)
+    at_target = jnp.stack([problem.target[0], position[1], problem.target[1]])
+    entry = _smooth_entry_margin(at_target, state[3:6], problem.scenario, rate[3:6])
+    entry_value = jnp.where(crossed, problem.entry_weight * (entry - problem.entry_m), 0.0)
+    wall = gap - problem.wall_m if problem.scenario.wall is not None else jnp.zeros_like(gap)
+    values = jnp.stack([position[0] - problem.target[0], position[2] - problem.target[1], short,
+                        wall, entry_value])
+    return _Terms(values, state, crossed, gap, entry)
+
+
+NUM_EQUALITIES = 3
 
 
 def _effort(p):
     return (p[0] / SPEED_SCALE_MPS) ** 2 + (p[3] ** 2 + p[4] ** 2) / SPIN_SCALE_RADPS**2
 
 
-def _smooth_p_goal(p, eps, sigma, scenario, model, integrator, clearance_m):
-    """P(goal) under noise, smoothed: logistic of the opening margin, common random numbers."""
-    r = scenario.ball_radius_m
-    half, height = 0.5 * scenario.goal_width_m - r, scenario.goal_height_m - r
-
+def _smooth_p_goal(p, problem: _Problem):
+    """P(goal) under noise, smoothed: logistic of the entry margin, common random numbers."""
     def one(e):
-        state, crossed, gap = _flight_terms_traced(p + sigma * e, scenario, model, integrator)
-        position = state[:3]
-        inside = jnp.minimum(half - jnp.abs(position[0]), height - position[2])
-        score = jax.nn.sigmoid(inside / SMOOTH_MARGIN_M) * jax.nn.sigmoid(gap / SMOOTH_MARGIN_M)
+        state, rate, crossed, gap = _crossing(p + problem.sigma * e, problem)
+        inside = _smooth_entry_margin(state[:3], state[3:6], problem.scenario, rate[3:6])
+        score = jax.nn.sigmoid(inside / SMOOTH_MARGIN_M)
+        if problem.scenario.wall is not None:
+            score = score * jax.nn.sigmoid(gap / SMOOTH_MARGIN_M)
         return jnp.where(crossed, score, 0.0)
 
-    return jnp.mean(jax.vmap(one)(eps))
+    return jnp.mean(jax.vmap(one)(problem.eps))
 
 
-def _polish_integrator(integrator: AbstractIntegrator) -> AbstractIntegrator:
-    if isinstance(integrator, RK4):
-        return RK4(step_s=integrator.step_s, t_max_s=min(integrator.t_max_s, POLISH_T_MAX_S),
-                   newton_iterations=integrator.newton_iterations)
-    if isinstance(integrator, Diffrax):
-        import diffrax
-
-        return eqx.tree_at(lambda i: i.adjoint, integrator, diffrax.ForwardMode())
-    return integrator
+def _preference(p, problem: _Problem, robust: bool):
+    if robust:
+        return -jnp.log(_smooth_p_goal(p, problem) + 1e-6) + 1e-3 * _effort(p)
+    return _effort(p)
 
 
-def _projected_newton(u, res_fn, pref_fn, free, iterations, step):
-    """Gauss-Newton onto ``res_fn(u) = 0`` plus descent of ``pref_fn`` along that manifold.
+class _Carry(NamedTuple):
+    u: Array  # the point to linearise at next (a trial step from u_acc)
+    u_acc: Array  # the accepted point, with its terms, preference and derivatives
+    terms: _Terms
+    pref: Array
+    projected: Array  # preference at u_acc corrected to first order onto the constraints
+    jac: Array
+    grad: Array
+    hessian: Array  # BFGS model of the Lagrangian's Hessian in u
+    lam: Array  # multipliers of the step from u_acc
+    predicted: Array  # decrease of the quadratic model that step predicted
+    radius: Array  # trust radius of the composite step (2-norm in u)
+    tangent: Array  # size of that step
+    fraction: Array  # fraction of the normal step it took
+    k: Array
 
-    Each step is ``-J⁺ r - step (I - J⁺ J) ∇pref``: the minimum-norm correction of the miss
-    and a gradient step on the preference projected onto the null space of the Jacobian (the
-    directions that keep the crossing where it is). The two residual-free components converge
-    together: quadratically for the miss, linearly for the preference.
+
+def _violation(values):
+    is_equality = jnp.arange(values.shape[0]) < NUM_EQUALITIES
+    return jnp.where(is_equality, values, jnp.minimum(values, 0.0))
+
+
+def _linearise(u, problem: _Problem, robust: bool):
+    mask = problem.free.astype(u.dtype)
+
+    def terms_of(v):
+        terms = _constraints(_params(v, problem.free, problem.fixed, problem.bounds), problem)
+        return terms.values, terms
+
+    jac, terms = jax.jacfwd(terms_of, has_aux=True)(u)
+    # Forward mode: the shooting integrator is a while loop.
+    grad, pref = jax.jacfwd(
+        lambda v: (_preference(_params(v, problem.free, problem.fixed, problem.bounds), problem,
+                               robust),) * 2, has_aux=True)(u)
+    return terms, pref, jac * mask[None, :], grad * mask
+
+
+def _active_sets(values):
+    is_equality = jnp.arange(values.shape[0]) < NUM_EQUALITIES
+    return is_equality, is_equality | (values < 0.0), is_equality | (values < ACTIVE_BAND_M)
+
+
+def _normal_step(values, jac, active):
+    """Minimum-norm (damped) Gauss-Newton step onto the active constraints."""
+    num = values.shape[0]
+    res = jnp.where(active, values, 0.0)
+    jac_a = jnp.where(active[:, None], jac, 0.0)
+    gram = jac_a @ jac_a.T + DAMPING_M2 * jnp.eye(num)
+    return -jac_a.T @ jnp.linalg.solve(gram, res), jac_a
+
+
+def _composite_step(values, jac, grad, hessian, radius, mask):
+    """A normal step onto the constraints plus a tangential SQP step, in a trust region.
+
+    The normal step is minimum-norm Gauss-Newton, cut to ``0.8 radius``; the tangential step
+    minimises the quadratic model ``(g + B n).t + t.B.t/2`` along the active constraints
+    (``J t = 0``) within the rest of the radius.
+
+    Returns the step, the multipliers, the decrease of the preference's model that the
+    tangential step predicts, and the fraction of the normal step taken.
     """
-    eye = jnp.eye(u.shape[0])
+    num = values.shape[0]
+    _, violated, candidate = _active_sets(values)
+    b_inv = jnp.linalg.inv(hessian)
 
-    def step_fn(carry):
-        u, _, _, k = carry
-        jac, res = jax.jacfwd(lambda v: (res_fn(v),) * 2, has_aux=True)(u)
-        jac = jnp.where(free[None, :], jac, 0.0)
-        gram = jac @ jac.T + DAMPING_M2 * jnp.eye(res.shape[0])
-        pinv = jac.T @ jnp.linalg.inv(gram)
-        grad = jnp.where(free, jax.grad(pref_fn)(u), 0.0)
-        tangent = -(eye - pinv @ jac) @ grad
-        # Only descend the preference once the miss is small: far away, the linearisation
-        # that defines the manifold is not to be trusted.
-        near = jnp.linalg.norm(res) < 0.05
-        # A decaying preference step: the miss correction then always wins in the end.
-        du = -pinv @ res + jnp.where(near, step * 0.9 ** k * tangent, 0.0)
-        du = jnp.clip(du, -0.5, 0.5)
-        return u + du, jnp.linalg.norm(res), jnp.linalg.norm(jnp.where(near, tangent, 1.0)), k + 1
+    def solve(active):
+        n, jac_a = _normal_step(values, jac, active)
+        n = n * mask
+        size = jnp.linalg.norm(n)
+        fraction = jnp.minimum(1.0, 0.8 * radius / (size + 1e-300))
+        n = n * fraction
+        h = grad + hessian @ n
+        kkt = jac_a @ b_inv @ jac_a.T + 1e-12 * jnp.eye(num)
+        lam = jnp.linalg.solve(kkt, -jac_a @ b_inv @ h)
+        t = -b_inv @ (h + jac_a.T @ lam) * mask
+        room = jnp.sqrt(jnp.maximum(radius**2 - (size * fraction) ** 2, 0.0))
+        t = t * jnp.minimum(1.0, room / (jnp.linalg.norm(t) + 1e-300))
+        return n, t, lam, fraction, h
 
-    def cond(carry):
-        _, miss, tangent, k = carry
-        return (k < iterations) & ((miss > 1e-9) | (tangent > 1e-4))
-
-    u, miss, _, k = jax.lax.while_loop(
-        cond, step_fn, (u, jnp.asarray(1.0), jnp.asarray(1.0), jnp.asarray(0))
-    )
-    return u, k
+    # An inequality in the band whose multiplier pulls inwards is not binding: drop it and
+    # solve again (a violated one always stays).
+    _, _, lam, _, _ = solve(candidate)
+    n, t, lam, fraction, h = solve(candidate & (violated | (lam <= 0.0)))
+    predicted = -(h @ t + 0.5 * t @ hessian @ t)
+    return n + t, lam, predicted, fraction
 
 
-@eqx.filter_jit
-def _solve(starts, free, fixed, bounds, target, clearance_m, entry_m, entry_weight, eps, sigma,
-           robust, scenario, model, integrator):
-    search = RK4(step_s=SEARCH_STEP_S, t_max_s=min(SEARCH_T_MAX_S, integrator.t_max_s))
-    polish = _polish_integrator(integrator)
+def _search_step(c: _Carry, problem: _Problem, robust: bool) -> _Carry:
+    """Linearise at the trial point, accept or reject it, and propose the next step.
 
-    def res_u(u, integ):
-        p = _params(u, free, fixed, bounds)
-        return _residual(p, target, clearance_m, entry_m, entry_weight, scenario, model,
-                         integ)[0]
+    Far from the target (violation >= ``NEAR_M``) every Gauss-Newton step is taken. Near it,
+    a composite step (normal onto the constraints plus tangential SQP, in a trust region) is
+    accepted if it brings the ball markedly nearer the constraints, or if it lowers the
+    preference corrected to first order onto the constraints, ``f + g.n``, as the model
+    predicted: comparing raw preferences at points off the constraint set would penalise the
+    curvature of the set itself and stall the steps (the Maratos effect).
+    """
+    mask = problem.free.astype(c.u.dtype)
+    terms, pref, jac, grad = _linearise(c.u, problem, robust)
+    values = terms.values
+    first = c.k == 0
+    _, violated, _ = _active_sets(values)
+    viol_new = jnp.linalg.norm(_violation(values))
+    viol_old = jnp.linalg.norm(_violation(c.terms.values))
+    n_new, _ = _normal_step(values, jac, violated)
+    projected = pref + grad @ (n_new * mask)
+    # The trial came from a Gauss-Newton step (far away, or in the closing restoration).
+    far_old = first | (viol_old >= NEAR_M) | (c.k > SEARCH_ITERATIONS - RESTORE_ITERATIONS)
+    actual = c.projected - projected
+    ratio = actual / jnp.maximum(c.predicted, 1e-300)
+    model_ok = (actual >= 0.1 * c.predicted - 1e-12) & (viol_new < STRAY_M)
+    restores = (viol_old > CONVERGED_MISS_M) & (viol_new <= viol_old * (1.0 - 0.1 * c.fraction))
+    good = model_ok | restores
+    accept = (far_old | good) & jnp.all(jnp.isfinite(values)) & jnp.isfinite(pref)
+    grow = (ratio > 0.75) | (viol_new <= 0.5 * viol_old)
+    radius = jnp.where(far_old, c.radius,
+                       jnp.where(~good, RADIUS_SHRINK * c.radius,
+                                 jnp.where(grow & (c.tangent >= 0.9 * c.radius),
+                                           jnp.minimum(RADIUS_GROW * c.radius, MAX_RADIUS),
+                                           c.radius)))
+    # BFGS on the Lagrangian's gradient change over an accepted step, Powell-damped.
+    s = c.u - c.u_acc
+    lag_change = (grad + jac.T @ c.lam) - (c.grad + c.jac.T @ c.lam)
+    b_s = c.hessian @ s
+    s_b_s = s @ b_s
+    s_y = s @ lag_change
+    theta = jnp.where(s_y >= 0.2 * s_b_s, 1.0, 0.8 * s_b_s / (s_b_s - s_y + 1e-300))
+    y = theta * lag_change + (1.0 - theta) * b_s
+    update = -jnp.outer(b_s, b_s) / (s_b_s + 1e-300) + jnp.outer(y, y) / (s @ y + 1e-300)
+    # Skipped where it would make the model ill-conditioned: near-parallel constraints (the
+    # miss in x and the clean-entry margin at a corner target) give huge, opposite
+    # multipliers whose curvature terms cancel only in exact arithmetic.
+    new_hessian = c.hessian + update
+    use = (accept & ~first & (s_b_s > 1e-24) & jnp.all(jnp.isfinite(update))
+           & (jnp.max(jnp.abs(new_hessian)) < MAX_CURVATURE))
+    hessian = jnp.where(use, new_hessian, c.hessian)
+    pick = lambda new, old: jnp.where(accept, new, old)  # noqa: E731
+    u_acc = pick(c.u, c.u_acc)
+    terms = jax.tree.map(pick, terms, c.terms)
+    pref, projected = pick(pref, c.pref), pick(projected, c.projected)
+    jac, grad = pick(jac, c.jac), pick(grad, c.grad)
+    values = terms.values
+    _, violated, _ = _active_sets(values)
+    # The last iterations only restore the constraints (Gauss-Newton converges in a few):
+    # a search that runs out of iterations still ends on the target, if not quite at the
+    # preferred point of it.
+    far = (jnp.linalg.norm(_violation(values)) >= NEAR_M) | (
+        c.k >= SEARCH_ITERATIONS - RESTORE_ITERATIONS)
+    n_far, _ = _normal_step(values, jac, violated)
+    du_near, lam, predicted, fraction = _composite_step(values, jac, grad, hessian, radius, mask)
+    du = jnp.where(far, n_far * mask, du_near)
+    du = du * jnp.minimum(1.0, MAX_STEP / (jnp.max(jnp.abs(du)) + 1e-30))
+    return _Carry(u_acc + du, u_acc, terms, pref, projected, jac, grad, hessian,
+                  jnp.where(far, 0.0, lam), jnp.where(far, 0.0, predicted), radius,
+                  jnp.where(far, 1.0, jnp.linalg.norm(du)), jnp.where(far, 1.0, fraction),
+                  c.k + 1)
 
-    def pref_u(u):
-        p = _params(u, free, fixed, bounds)
-        if robust:
-            prob = _smooth_p_goal(p, eps, sigma, scenario, model, search, clearance_m)
-            return -jnp.log(prob + 1e-6) + 1e-3 * _effort(p)
-        return _effort(p)
 
-    u0 = jax.vmap(lambda p: _unbounded(p, bounds))(starts)
-    u1, k1 = jax.vmap(
-        lambda u: _projected_newton(u, lambda v: res_u(v, search), pref_u, free,
-                                    SEARCH_ITERATIONS, PREFERENCE_STEP)
-    )(u0)
-    misses = jax.vmap(lambda u: jnp.linalg.norm(res_u(u, search)))(u1)
+def _search_continues(c: _Carry):
+    violation = _violation(c.terms.values)
+    miss = jnp.max(jnp.abs(violation))
+    stalled = (c.tangent < CONVERGED_STEP) | (c.radius < CONVERGED_STEP)
+    converged = (c.k > 0) & (miss < CONVERGED_MISS_M) & stalled
+    # A start still far from the target after this many Gauss-Newton steps, or one whose
+    # trust region has collapsed, will not get there: stop it (under vmap every start
+    # runs as long as the slowest).
+    hopeless = ((c.k >= GIVE_UP_ITERATIONS) & (jnp.linalg.norm(violation) >= NEAR_M)) | (
+        c.radius < 1e-9)
+    return (c.k < SEARCH_ITERATIONS) & ~converged & ~hopeless
+
+
+def _search_init(u0) -> _Carry:
+    n, num = u0.shape[0], NUM_EQUALITIES + 2
+    zero = jnp.zeros((), u0.dtype)
+    terms = _Terms(jnp.full(num, 1e3, u0.dtype), jnp.zeros(9, u0.dtype), jnp.array(False),
+                   zero, zero)
+    return _Carry(u0, u0, terms, zero, zero, jnp.zeros((num, n), u0.dtype),
+                  jnp.zeros(n, u0.dtype), jnp.eye(n, dtype=u0.dtype), jnp.zeros(num, u0.dtype),
+                  zero, jnp.asarray(INITIAL_RADIUS, u0.dtype), jnp.asarray(1.0, u0.dtype),
+                  jnp.asarray(1.0, u0.dtype), jnp.asarray(0))
+
+
+def _search_one(u0, problem: _Problem, robust: bool) -> _Carry:
+    """One start's ``lax.while_loop``."""
+    return jax.lax.while_loop(_search_continues, lambda c: _search_step(c, problem, robust),
+                              _search_init(u0))
+
+
+def _search_unjitted(starts, problem: _Problem, robust: bool):
+    u0 = jax.vmap(lambda p: _unbounded(p, problem.bounds))(starts)
+    final = jax.vmap(lambda u: _search_one(u, problem, robust))(u0)
+    values = final.terms.values
+    misses = jnp.hypot(values[:, 0], values[:, 1]) + jnp.abs(values[:, 2])
     misses = jnp.where(jnp.isfinite(misses), misses, jnp.inf)
-    prefs = jax.vmap(pref_u)(u1)
-    # Among starts that reach the target, the preferred one; else the nearest.
-    best = jnp.argmin(jnp.where((misses < 1e-5) & jnp.isfinite(prefs), prefs, 1e6 + misses))
-    u = u1[best]
+    violation = jnp.max(jnp.maximum(-values[:, NUM_EQUALITIES:], 0.0), axis=1)
+    # Among starts that hit the target within the clearances, the preferred one; else the
+    # nearest.
+    ok = (misses < 1e-6) & (violation < CONSTRAINT_SLACK_M) & jnp.isfinite(final.pref)
+    best = jnp.argmin(jnp.where(ok, final.pref, 1e6 + misses + violation))
+    chosen = jax.tree.map(lambda leaf: leaf[best], final)
+    p = _params(chosen.u_acc, problem.free, problem.fixed, problem.bounds)
+    return p, misses, chosen
 
-    def polish_step(carry):
-        # Jacobian from the search integrator (within a micrometre of the fine one), residual
-        # from the caller's: the fixed point is exactly the caller's solution.
-        u, res, k = carry
-        jac = jnp.where(free[None, :], jax.jacfwd(res_u)(u, search), 0.0)
-        gram = jac @ jac.T + 1e-10 * jnp.eye(res.shape[0])
-        u_new = u + jnp.clip(-jac.T @ jnp.linalg.solve(gram, res), -0.1, 0.1)
-        res_new = res_u(u_new, polish)
-        # Keep the better point: the polish must never make the search's answer worse.
-        better = jnp.linalg.norm(res_new) < jnp.linalg.norm(res)
-        return jnp.where(better, u_new, u), jnp.where(better, res_new, res), jnp.where(
-            better, k + 1, POLISH_ITERATIONS)
 
-    def polish_cond(carry):
-        _, res, k = carry
-        return (k < POLISH_ITERATIONS) & (jnp.linalg.norm(res) > 1e-8)
-
-    u, _, k2 = jax.lax.while_loop(polish_cond, polish_step, (u, res_u(u, polish), jnp.asarray(0)))
-    p = _params(u, free, fixed, bounds)
-    state, crossed, gap = _flight_terms_traced(p, scenario, model, polish)
-    position = state[:3]
-    miss = jnp.hypot(position[0] - target[0], position[2] - target[1])
-    entry = entry_margin(position, state[3:6], scenario, model.vector_field(0.0, state)[3:6])
-    return p, miss, gap, crossed, k1[best] + k2, misses, entry
+_search = eqx.filter_jit(_search_unjitted)
 
 
 def _starts(scenario: Scenario, target, fixed: Float[Array, 5], free, bounds: Bounds,
@@ -429,29 +601,66 @@ def solve(
     target = jnp.asarray(target_xz_m, dtype=float)
     starts = jnp.asarray(_starts(scenario, np.asarray(target), fixed_p, free_mask, bounds,
                                  num_starts))
-    if prefer == "robust":
+    robust = prefer == "robust"
+    if robust:
         eps = jax.random.normal(jax.random.PRNGKey(seed), (num_noise_samples, 5), dtype=float)
     else:
         eps = jnp.zeros((1, 5), dtype=float)
+    as_array = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731
     # Traced numbers, not static: switching the entry constraint off does not recompile.
-    entry_m = jnp.asarray(0.0 if entry_clearance_m is None else entry_clearance_m, dtype=float)
-    entry_weight = jnp.asarray(0.0 if entry_clearance_m is None else 1.0, dtype=float)
-    p, miss, gap, crossed, iterations, search_miss, entry = _solve(
-        starts, jnp.asarray(free_mask), fixed_p, bounds, target,
-        jnp.asarray(clearance_m, dtype=float), entry_m, entry_weight, eps, noise.sigma(),
-        prefer == "robust", scenario, model, integrator,
+    # The search needs the geometry only: a scenario without its names (static fields) lets
+    # corners, penalties and futsal kicks share one compiled program.
+    geometry = Scenario(name="search", preset="search", ball_position_m=scenario.ball_position_m,
+                        goal_width_m=scenario.goal_width_m, goal_height_m=scenario.goal_height_m,
+                        line_width_m=scenario.line_width_m, ball_radius_m=scenario.ball_radius_m,
+                        wall=scenario.wall)
+    problem = _Problem(
+        free=jnp.asarray(free_mask), fixed=fixed_p, bounds=bounds, target=target,
+        wall_m=as_array(clearance_m + CONSTRAINT_SLACK_M),
+        entry_m=as_array((0.0 if entry_clearance_m is None else entry_clearance_m)
+                         + CONSTRAINT_SLACK_M),
+        entry_weight=as_array(0.0 if entry_clearance_m is None else 1.0),
+        eps=eps, sigma=noise.sigma(), scenario=geometry, model=model, step_s=SEARCH_STEP_S,
+        max_steps=math.ceil(integrator.t_max_s / SEARCH_STEP_S - 1e-9),
     )
-    return SolveResult(_kick(p), miss, gap, crossed, iterations, jnp.min(search_miss), entry)
+    p, misses, chosen = _search(starts, problem, robust)
+    terms = chosen.terms
+    miss = jnp.where(terms.crossed, jnp.hypot(terms.values[0], terms.values[1]), jnp.inf)
+    gap = jnp.asarray(jnp.inf) if scenario.wall is None else terms.gap
+    return SolveResult(_kick(p), miss, gap, terms.crossed, chosen.k, misses, terms.entry,
+                       chosen.pref)
+
+
+# Kicks per call of the evaluation program: P(goal) and the tolerance scans pad to whole
+# chunks, so one compiled program serves both.
+EVALUATION_CHUNK = 2048
 
 
 @eqx.filter_jit
-def _outcomes(kicks, scenario, model, integrator):
-    flights = jax.vmap(lambda k: simulate(k, scenario, model, integrator))(kicks)
-    return flights.outcome, flights.wall_clearance_m
+def _outcome_chunk(params, scenario, model, integrator):
+    def one(p):
+        flight = simulate_unjitted(_kick(p), scenario, model, integrator)
+        return flight.outcome, flight.wall_clearance_m
+
+    return jax.vmap(one)(params)
+
+
+def _outcomes(params, scenario, model, integrator):
+    """Outcome codes and wall gaps of many kicks, ``(n, 5)`` SI parameters."""
+    params = np.asarray(params, dtype=float)
+    n = params.shape[0]
+    padded = np.concatenate([params, np.repeat(params[-1:], (-n) % EVALUATION_CHUNK, axis=0)])
+    codes, gaps = [], []
+    for i in range(0, padded.shape[0], EVALUATION_CHUNK):
+        c, g = _outcome_chunk(jnp.asarray(padded[i:i + EVALUATION_CHUNK]), scenario, model,
+                              integrator)
+        codes.append(np.asarray(c))
+        gaps.append(np.asarray(g))
+    return np.concatenate(codes)[:n], np.concatenate(gaps)[:n]
 
 
 def evaluation_integrator(integrator: AbstractIntegrator) -> RK4:
-    """The RK4 used for Monte Carlo P(goal) and tolerance scans: 5 ms steps (10^4 flights)."""
+    """The RK4 used for Monte Carlo P(goal) and tolerance scans: 50 ms steps (10^4 flights)."""
     return RK4(step_s=SEARCH_STEP_S,
                t_max_s=min(integrator.t_max_s, 4.0))
 
@@ -484,9 +693,7 @@ def p_goal(
     integrator = evaluation_integrator(RK4()) if integrator is None else integrator
     p = jnp.asarray([float(v) for v in tuple(kick)[:5]], dtype=float)
     eps = jax.random.normal(jax.random.PRNGKey(seed), (num_samples, 5), dtype=float)
-    batch = p + eps * noise.sigma()
-    kicks = Kick(*(batch[:, i] for i in range(5)), jnp.zeros(num_samples))
-    codes, gaps = _outcomes(kicks, scenario, model, integrator)
+    codes, gaps = _outcomes(p + eps * noise.sigma(), scenario, model, integrator)
     ok = (np.asarray(codes) == Outcome.GOAL) & (np.asarray(gaps) >= clearance_m)
     return float(np.mean(ok))
 
@@ -534,9 +741,7 @@ def tolerances(
         batch = np.repeat(p[None], TOLERANCE_POINTS, axis=0)
         batch[:, i] += grid * units[name][1]
         rows.append(batch)
-    batch = jnp.asarray(np.concatenate(rows))
-    kicks = Kick(*(batch[:, i] for i in range(5)), jnp.zeros(batch.shape[0]))
-    codes, gaps = _outcomes(kicks, scenario, model, integrator)
+    codes, gaps = _outcomes(np.concatenate(rows), scenario, model, integrator)
     ok = (np.asarray(codes) == Outcome.GOAL) & (np.asarray(gaps) >= clearance_m)
     out = {}
     for j, name in enumerate(parameters):

@@ -159,9 +159,8 @@ def run_solve(args: argparse.Namespace) -> int:
     gap = float(flight.wall_clearance_m)
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
     if crossed:
-        accel = model.vector_field(0.0, flight.solution.plane_state[0])[3:6]
         entry = float(entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
-                                   scenario, accel))
+                                   scenario, flight.solution.plane_rate[0][3:6]))
     else:
         entry = -math.inf
     goal = int(flight.outcome) == Outcome.GOAL and entry >= entry_req - 1e-4
