@@ -15,7 +15,8 @@ def cache_dir() -> Path:
 
 
 def configure_jax() -> None:
-    """float64 everywhere and a persistent compilation cache (off with KICKOPT_NO_CACHE=1).
+    """float64 everywhere, a persistent compilation cache and the exported-program cache of
+    :mod:`kickopt._programs` (both off with KICKOPT_NO_CACHE=1).
 
     Compile time is user-facing in a CLI, so every compiled program is cached on disk. Host
     callbacks would keep a program out of that cache; the diffrax solves run with
@@ -31,5 +32,8 @@ def configure_jax() -> None:
         except OSError:
             return  # a read-only home still runs, just without the cache
         jax.config.update("jax_compilation_cache_dir", str(path))
+        from . import _programs
+
+        _programs.enable(path)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

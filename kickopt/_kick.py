@@ -6,6 +6,7 @@ import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 TWO_PI = 2.0 * math.pi
@@ -43,14 +44,14 @@ class Kick(NamedTuple):
         riflespin_rps: float = 0.0,
     ) -> Kick:
         """Build a kick from CLI units: degrees and revolutions per second."""
-        return cls(
-            jnp.asarray(speed_mps, dtype=float),
-            jnp.deg2rad(jnp.asarray(elevation_deg, dtype=float)),
-            jnp.deg2rad(jnp.asarray(azimuth_deg, dtype=float)),
-            TWO_PI * jnp.asarray(sidespin_rps, dtype=float),
-            TWO_PI * jnp.asarray(topspin_rps, dtype=float),
-            TWO_PI * jnp.asarray(riflespin_rps, dtype=float),
-        )
+        # Host-side numpy: an eager jnp operation would compile a program of its own.
+        def si(value, scale):
+            return jnp.asarray(np.asarray(value, dtype=float) * scale)
+
+        radian = math.pi / 180.0
+        return cls(si(speed_mps, 1.0), si(elevation_deg, radian), si(azimuth_deg, radian),
+                   si(sidespin_rps, TWO_PI), si(topspin_rps, TWO_PI),
+                   si(riflespin_rps, TWO_PI))
 
     def to_cli_units(self) -> dict[str, float]:
         """The kick in CLI units (m/s, degrees, rev/s) as plain floats."""

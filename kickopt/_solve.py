@@ -32,11 +32,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from . import _programs
 from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import TWO_PI, Kick, launch_state
 from ._models import AbstractModel
-from ._outcome import Outcome, wall_clearance, woodwork_distances
+from ._outcome import Outcome, _box_distance, wall_clearance, woodwork_distances
 from ._scenario import Scenario
 from ._shooting import shoot
 
@@ -195,13 +196,55 @@ def _entry_room(position_m, velocity_mps, scenario, accel_mps2=None):
                                                         accel) - r])
 
 
+def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
+    """:func:`_entry_room` without the golden-section search, for the solver's Jacobians.
+
+    On a straight path the least distance to a box is reached at an end of the path or
+    where it passes closest to one of the box's edges (seen along the edge); those points,
+    plus the closest approach to the box's centre (so that a path through a box reads as
+    touching it), are taken on the bent path and the box distance evaluated exactly there.
+    """
+    r, d = scenario.ball_radius_m, scenario.line_width_m
+    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
+    vy = jnp.maximum(velocity_mps[1], 1e-3)
+    velocity = velocity_mps.at[1].set(vy)
+    accel = accel_mps2
+    tau_front, tau_back = (-d - r) / vy, r / vy
+    zero = jnp.zeros_like(half)
+
+    def closest(points, axes):
+        # Path parameter nearest each point, seen in the plane of the two given axes.
+        p0, v = position_m[jnp.asarray(axes)], velocity[jnp.asarray(axes)]
+        tau = ((points - p0) @ v) / (v @ v + 1e-12)
+        return jnp.clip(tau, tau_front, tau_back)
+
+    def room(lo, hi, axes):
+        a, b = axes
+        corners = jnp.stack([jnp.stack([lo[a], lo[b]]), jnp.stack([lo[a], hi[b]]),
+                             jnp.stack([hi[a], lo[b]]), jnp.stack([hi[a], hi[b]]),
+                             0.5 * jnp.stack([lo[a] + hi[a], lo[b] + hi[b]])])
+        tau = jnp.concatenate([jnp.stack([tau_front, tau_back]), closest(corners, axes)])
+        path = (position_m[None, :] + tau[:, None] * velocity[None, :]
+                + 0.5 * (tau * tau)[:, None] * accel[None, :])
+        return jnp.min(_box_distance(path, lo, hi))
+
+    right = room(jnp.stack([half, -d, zero]), jnp.stack([half + d, zero, height + d]), (0, 1))
+    left = room(jnp.stack([-half - d, -d, zero]), jnp.stack([-half, zero, height + d]), (0, 1))
+    bar = room(jnp.stack([-half - d, -d, height]), jnp.stack([half + d, zero, height + d]),
+               (1, 2))
+    tau = r / vy
+    behind = position_m + tau * velocity + 0.5 * tau * tau * accel
+    abs_x = jnp.sqrt(behind[0] ** 2 + 1e-6)
+    return jnp.stack([half - r - abs_x, height - r - behind[2], right - r, left - r, bar - r])
+
+
 def _smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
-    """A smooth lower bound of :func:`entry_margin` (within ``SOFTMIN_M log 5``) for search.
+    """A smooth lower bound of the entry margin (within ``SOFTMIN_M log 5``) for search.
 
     The hard minimum's kinks, where the nearest edge changes, would stall the quasi-Newton
     steps.
     """
-    room = _entry_room(position_m, velocity_mps, scenario, accel_mps2)
+    room = _search_entry_room(position_m, velocity_mps, scenario, accel_mps2)
     return -SOFTMIN_M * jax.nn.logsumexp(-room / SOFTMIN_M)
 
 
@@ -512,10 +555,15 @@ def _search_unjitted(starts, problem: _Problem, robust: bool):
     best = jnp.argmin(jnp.where(ok, final.pref, 1e6 + misses + violation))
     chosen = jax.tree.map(lambda leaf: leaf[best], final)
     p = _params(chosen.u_acc, problem.free, problem.fixed, problem.bounds)
-    return p, misses, chosen
+    terms = chosen.terms
+    miss = jnp.where(terms.crossed, jnp.hypot(terms.values[0], terms.values[1]), jnp.inf)
+    gap = terms.gap if problem.scenario.wall is not None else jnp.asarray(jnp.inf, miss.dtype)
+    return SolveResult(_kick(p), miss, gap, terms.crossed, chosen.k, misses, terms.entry,
+                       chosen.pref)
 
 
-_search = eqx.filter_jit(_search_unjitted)
+def _search(starts, problem: _Problem, robust: bool):
+    return _programs.call("search", _search_unjitted, starts, problem, robust)
 
 
 def _starts(scenario: Scenario, target, fixed: Float[Array, 5], free, bounds: Bounds,
@@ -596,16 +644,16 @@ def solve(
     bounds = default_bounds() if bounds is None else bounds
     noise = Noise() if noise is None else noise
     fixed = Kick(20.0, math.radians(20.0), 0.0) if fixed is None else fixed
-    fixed_p = jnp.asarray([float(v) for v in tuple(fixed)[:5]], dtype=float)
+    # Host-side numpy throughout: eager jnp operations would each compile a program.
+    fixed_p = np.asarray([float(v) for v in tuple(fixed)[:5]], dtype=float)
     free_mask = np.array([name in free for name in PARAMETERS])
-    target = jnp.asarray(target_xz_m, dtype=float)
-    starts = jnp.asarray(_starts(scenario, np.asarray(target), fixed_p, free_mask, bounds,
-                                 num_starts))
+    target = np.asarray(target_xz_m, dtype=float)
+    starts = jnp.asarray(_starts(scenario, target, fixed_p, free_mask, bounds, num_starts))
     robust = prefer == "robust"
     if robust:
-        eps = jax.random.normal(jax.random.PRNGKey(seed), (num_noise_samples, 5), dtype=float)
+        eps = np.random.default_rng(seed).standard_normal((num_noise_samples, 5))
     else:
-        eps = jnp.zeros((1, 5), dtype=float)
+        eps = np.zeros((1, 5))
     as_array = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731
     # Traced numbers, not static: switching the entry constraint off does not recompile.
     # The search needs the geometry only: a scenario without its names (static fields) lets
@@ -615,20 +663,43 @@ def solve(
                         line_width_m=scenario.line_width_m, ball_radius_m=scenario.ball_radius_m,
                         wall=scenario.wall)
     problem = _Problem(
-        free=jnp.asarray(free_mask), fixed=fixed_p, bounds=bounds, target=target,
+        free=jnp.asarray(free_mask), fixed=jnp.asarray(fixed_p), bounds=bounds,
+        target=jnp.asarray(target),
         wall_m=as_array(clearance_m + CONSTRAINT_SLACK_M),
         entry_m=as_array((0.0 if entry_clearance_m is None else entry_clearance_m)
                          + CONSTRAINT_SLACK_M),
         entry_weight=as_array(0.0 if entry_clearance_m is None else 1.0),
-        eps=eps, sigma=noise.sigma(), scenario=geometry, model=model, step_s=SEARCH_STEP_S,
+        eps=jnp.asarray(eps), sigma=noise.sigma(), scenario=geometry, model=model,
+        step_s=SEARCH_STEP_S,
         max_steps=math.ceil(integrator.t_max_s / SEARCH_STEP_S - 1e-9),
     )
-    p, misses, chosen = _search(starts, problem, robust)
-    terms = chosen.terms
-    miss = jnp.where(terms.crossed, jnp.hypot(terms.values[0], terms.values[1]), jnp.inf)
-    gap = jnp.asarray(jnp.inf) if scenario.wall is None else terms.gap
-    return SolveResult(_kick(p), miss, gap, terms.crossed, chosen.k, misses, terms.entry,
-                       chosen.pref)
+    return _search(starts, problem, robust)
+
+
+def verify(kick: Kick, scenario: Scenario, model: AbstractModel,
+           integrator: AbstractIntegrator, save_samples: bool = False):
+    """Simulate a solved kick and measure how cleanly it enters, in one compiled program.
+
+    Arguments:
+        kick: the kick.
+        scenario, model, integrator: as for :func:`kickopt.simulate`.
+        save_samples: keep trajectory samples (for plots).
+
+    Returns:
+        ``(flight, entry_margin_m)``: the :class:`kickopt.Flight` and :func:`entry_margin` of
+        its crossing (``-inf`` where it does not cross).
+    """
+    kick = Kick(*(jnp.asarray(v, dtype=float) for v in kick))
+    return _programs.call("verify", _verify, kick, scenario, model, integrator, save_samples)
+
+
+def _verify(kick, scenario, model, integrator, save_samples):
+    flight = simulate_unjitted(kick, scenario, model, integrator, save_samples)
+    sol = flight.solution
+    state = jnp.where(sol.plane_crossed[0], sol.plane_state[0], sol.end_state)
+    rate = jnp.where(sol.plane_crossed[0], sol.plane_rate[0], 0.0)
+    entry = entry_margin(state[:3], state[3:6], scenario, rate[3:6])
+    return flight, jnp.where(flight.crossed, entry, -jnp.inf)
 
 
 # Kicks per call of the evaluation program: P(goal) and the tolerance scans pad to whole
@@ -636,7 +707,6 @@ def solve(
 EVALUATION_CHUNK = 2048
 
 
-@eqx.filter_jit
 def _outcome_chunk(params, scenario, model, integrator):
     def one(p):
         flight = simulate_unjitted(_kick(p), scenario, model, integrator)
@@ -652,7 +722,8 @@ def _outcomes(params, scenario, model, integrator):
     padded = np.concatenate([params, np.repeat(params[-1:], (-n) % EVALUATION_CHUNK, axis=0)])
     codes, gaps = [], []
     for i in range(0, padded.shape[0], EVALUATION_CHUNK):
-        c, g = _outcome_chunk(jnp.asarray(padded[i:i + EVALUATION_CHUNK]), scenario, model,
+        c, g = _programs.call("outcomes", _outcome_chunk,
+                              jax.device_put(padded[i:i + EVALUATION_CHUNK]), scenario, model,
                               integrator)
         codes.append(np.asarray(c))
         gaps.append(np.asarray(g))
@@ -683,7 +754,8 @@ def p_goal(
         scenario, model: as for :func:`kickopt.simulate`.
         noise: Gaussian execution errors.
         num_samples: Monte Carlo samples.
-        seed: PRNG seed (fixed seeds give common random numbers across kicks).
+        seed: seed of numpy's default generator (fixed seeds give common random numbers
+            across kicks).
         clearance_m: a free kick's wall must also be cleared by this much.
         integrator: default :func:`evaluation_integrator` of ``RK4()``.
 
@@ -691,9 +763,9 @@ def p_goal(
         The fraction of simulated noisy kicks that are goals.
     """
     integrator = evaluation_integrator(RK4()) if integrator is None else integrator
-    p = jnp.asarray([float(v) for v in tuple(kick)[:5]], dtype=float)
-    eps = jax.random.normal(jax.random.PRNGKey(seed), (num_samples, 5), dtype=float)
-    codes, gaps = _outcomes(p + eps * noise.sigma(), scenario, model, integrator)
+    p = np.asarray([float(v) for v in tuple(kick)[:5]], dtype=float)
+    eps = np.random.default_rng(seed).standard_normal((num_samples, 5))
+    codes, gaps = _outcomes(p + eps * np.asarray(noise.sigma()), scenario, model, integrator)
     ok = (np.asarray(codes) == Outcome.GOAL) & (np.asarray(gaps) >= clearance_m)
     return float(np.mean(ok))
 

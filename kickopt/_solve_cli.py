@@ -111,19 +111,16 @@ def run_solve(args: argparse.Namespace) -> int:
     model = build_model(args, scenario)
     integrator = build_integrator(args)
 
-    import jax.numpy as jnp
-
-    from ._flight import simulate
     from ._kick import Kick
-    from ._outcome import Outcome, opening_margin
+    from ._outcome import Outcome
     from ._solve import (
         ENTRY_FRACTION,
         Noise,
         default_bounds,
-        entry_margin,
         p_goal,
         solve,
         tolerances,
+        verify,
     )
     from ._targets import resolve_target
 
@@ -136,8 +133,9 @@ def run_solve(args: argparse.Namespace) -> int:
     bounds = default_bounds(args.max_speed, args.min_speed, args.max_spin)
     wall_clearance = args.clearance if scenario.wall is not None else 0.0
     entry_req = ENTRY_FRACTION * args.clearance
-    target_margin = float(opening_margin(jnp.asarray(target.x_m), jnp.asarray(target.z_m),
-                                         scenario))
+    r = float(scenario.ball_radius_m)
+    target_margin = min(0.5 * float(scenario.goal_width_m) - r - abs(target.x_m),
+                        float(scenario.goal_height_m) - r - target.z_m)
     if target_margin < entry_req:
         print(f"kickopt solve: {target.name} ({target.x_m:+.3f}, {target.z_m:.3f}) m is not a "
               f"clean goal: a ball centred there is {target_margin:+.3f} m inside the "
@@ -151,18 +149,14 @@ def run_solve(args: argparse.Namespace) -> int:
                    entry_clearance_m=entry_req, **kw)
     kick = result.kick
     # Never trust the search: the answer is what `simulate` says about the returned kick.
-    flight = simulate(kick, scenario, model, integrator, save_samples=args.plot is not None)
+    flight, entry = verify(kick, scenario, model, integrator, args.plot is not None)
     wall_time = time.perf_counter() - start
     crossed = bool(flight.crossed)
     cx, _, cz = (float(v) for v in flight.crossing_position_m)
     miss = math.hypot(cx - target.x_m, cz - target.z_m) if crossed else math.inf
     gap = float(flight.wall_clearance_m)
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
-    if crossed:
-        entry = float(entry_margin(flight.crossing_position_m, flight.crossing_velocity_mps,
-                                   scenario, flight.solution.plane_rate[0][3:6]))
-    else:
-        entry = -math.inf
+    entry = float(entry)
     goal = int(flight.outcome) == Outcome.GOAL and entry >= entry_req - 1e-4
     if not (crossed and miss <= 1e-3 and wall_ok and goal):
         why = _unreachable(args, scenario, model, integrator, target, free, kw, miss, crossed,
@@ -245,8 +239,7 @@ def _unreachable(args, scenario, model, integrator, target, free, kw, miss, cros
     """Why no clean goal was found: the one line for exit code 3."""
     import numpy as np
 
-    from ._flight import simulate
-    from ._solve import solve
+    from ._solve import solve, verify
 
     over = (f" over a {float(scenario.wall.height_m):.2f} m wall with {wall_clearance:g} m "
             "clearance" if scenario.wall is not None else "")
@@ -255,7 +248,7 @@ def _unreachable(args, scenario, model, integrator, target, free, kw, miss, cros
     # constraint is a traced weight), so this costs one more search, no compilation.
     hit = solve(scenario, (target.x_m, target.z_m), model, integrator, entry_clearance_m=None,
                 **kw)
-    flight = simulate(hit.kick, scenario, model, integrator)
+    flight, _ = verify(hit.kick, scenario, model, integrator)
     p = np.asarray(flight.crossing_position_m)
     v = np.asarray(flight.crossing_velocity_mps)
     hit_miss = (math.hypot(p[0] - target.x_m, p[2] - target.z_m) if bool(flight.crossed)

@@ -1,0 +1,116 @@
+"""Traced programs kept on disk, so that a warm CLI call neither traces nor compiles.
+
+JAX's persistent compilation cache skips XLA's compile on a warm start but not the tracing
+and lowering that compute its key: for the solver that is a second and a half on this
+project's 2-core machine, as long as the rest of a warm ``kickopt solve``. Here each
+program is also exported (``jax.export``) the first time it runs: a later process
+deserialises the StableHLO and calls it, and the compiled executable then comes from the
+persistent cache. The key covers everything the trace depends on: the function, the static
+part of its arguments (pytree structure and static fields), the shapes and dtypes of the
+arrays, the source of the package and the versions of jax and jaxlib.
+
+Process-wide and off by default: :func:`kickopt._config.configure_jax` turns it on for the
+CLI, next to the compilation cache; library calls and tests run the functions directly.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import pickle
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import equinox as eqx
+import jax
+
+_directory: Path | None = None
+_loaded: dict[str, tuple] = {}
+_jitted: dict[Callable, Callable] = {}
+
+
+def enable(directory: Path | None) -> None:
+    """Keep exported programs in ``directory`` (``None`` turns it off)."""
+    global _directory
+    _directory = directory
+    _loaded.clear()
+
+
+@functools.cache
+def _source_digest() -> str:
+    digest = hashlib.blake2s(jax.__version__.encode())
+    here = Path(__file__).parent
+    for path in sorted(here.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def call(name: str, fn: Callable, *args):
+    """``eqx.filter_jit(fn)(*args)``, through an exported program on disk when enabled.
+
+    Arguments:
+        name: a name for the program (part of the key and the file name).
+        fn: the function, unjitted; its array arguments are traced, the rest is static.
+        args: its arguments.
+
+    Returns:
+        What ``fn`` returns.
+    """
+    if _directory is None:
+        return _jit(fn)(*args)
+    dynamic, static = eqx.partition(args, eqx.is_array)
+    leaves, treedef = jax.tree.flatten(dynamic)
+    signature = repr((name, treedef, static, [(leaf.shape, str(leaf.dtype)) for leaf in leaves],
+                      jax.default_backend()))
+    key = hashlib.blake2s((signature + _source_digest()).encode()).hexdigest()[:32]
+    if key not in _loaded:
+        path = _directory / "exported" / f"{name}-{key}.bin"
+        try:
+            blob = pickle.loads(path.read_bytes())
+            _loaded[key] = (jax.export.deserialize(blob["program"]), blob["out_tree"])
+        except (OSError, pickle.UnpicklingError, KeyError, ValueError, EOFError):
+            _loaded[key] = _export(path, fn, static, treedef, leaves)
+    exported, out_tree = _loaded[key]
+    if exported is None:  # not exportable (e.g. a host callback): plain jit
+        return _jit(fn)(*args)
+    return jax.tree.unflatten(out_tree, exported.call(*leaves))
+
+
+def _jit(fn):
+    if fn not in _jitted:
+        _jitted[fn] = eqx.filter_jit(fn)
+    return _jitted[fn]
+
+
+def _export(path: Path, fn, static, treedef, leaves):
+    out_tree = []
+
+    def flat(*leaves):
+        out = fn(*eqx.combine(jax.tree.unflatten(treedef, leaves), static))
+        out_leaves, tree = jax.tree.flatten(out)
+        out_tree.append(tree)
+        return out_leaves
+
+    specs = [jax.ShapeDtypeStruct(leaf.shape, leaf.dtype) for leaf in leaves]
+    try:
+        exported = jax.export.export(jax.jit(flat))(*specs)
+        blob = {"program": exported.serialize(), "out_tree": out_tree[0]}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomically(path, pickle.dumps(blob))
+    except Exception:  # noqa: BLE001 (any failure only costs the speed-up)
+        return None, None
+    return exported, out_tree[0]
