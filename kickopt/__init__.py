@@ -12,7 +12,6 @@ from ._flight import simulate as simulate
 from ._flight import simulate_unjitted as simulate_unjitted
 from ._integrate import RK4 as RK4
 from ._integrate import AbstractIntegrator as AbstractIntegrator
-from ._integrate import Diffrax as Diffrax
 from ._integrate import Events as Events
 from ._integrate import Solution as Solution
 from ._integrate import event_values as event_values
@@ -48,12 +47,24 @@ from ._scenario import penalty as penalty
 from ._scenario import spot as spot
 
 __version__ = "0.1.0"
+
 from ._solve import Bounds as Bounds
 from ._solve import Noise as Noise
 from ._solve import SolveResult as SolveResult
 from ._solve import default_bounds as default_bounds
+from ._solve import entry_margin as entry_margin
 from ._solve import p_goal as p_goal
 from ._solve import solve as solve
 from ._solve import tolerances as tolerances
+from ._solve import verify as verify
 from ._targets import Target as Target
 from ._targets import resolve_target as resolve_target
+
+
+def __getattr__(name):
+    # diffrax takes most of a second to import: load the integrator that needs it on first use.
+    if name == "Diffrax":
+        from ._diffrax import Diffrax
+
+        return Diffrax
+    raise AttributeError(f"module 'kickopt' has no attribute {name!r}")

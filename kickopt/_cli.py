@@ -130,9 +130,14 @@ def build_model(args: argparse.Namespace, scenario):
 
 def build_integrator(args: argparse.Namespace):
     """The integrator the flags describe."""
-    from ._integrate import RK4, Diffrax
+    from ._integrate import RK4
 
-    return Diffrax() if args.integrator == "diffrax" else RK4()
+    if args.integrator == "diffrax":
+        from ._diffrax import Diffrax
+
+        return Diffrax()
+
+    return RK4()
 
 
 def _simulate_parser(sub) -> None:

@@ -12,11 +12,12 @@ inequality constraints in an active set, and exact forward-mode Jacobians of the
 through the integrator. The best start is the preferred one among those that converged.
 
 Why not optax: the problem is a root of two equations in four unknowns plus a preference on
-the solution set, not a minimisation; L-BFGS (``optax.lbfgs`` with its zoom line search) on
-the squared miss needs tens of line-search evaluations per step and stalls where the ball
-switches from crossing the line to falling short (``benchmarks/README.md``, "Inverse solve":
-``kickopt.solve_lbfgs`` is kept, measured side by side). DESIGN.md names optax; this module
-uses it where it is the better tool, and says so with numbers where it is not.
+the solution set and clearance inequalities, not an unconstrained minimisation. optax's
+L-BFGS (zoom line search, in one ``jit``) on the squared miss, run from the same starts in
+``benchmarks/bench_solve.py``, needs several line-search flights per step, ignores the
+preference and the constraints, and stalls where the ball switches from crossing the line
+to falling short; the numbers are in ``benchmarks/README.md`` ("Inverse solve"). DESIGN.md
+names optax for the search; this module departs from it there, for those measured reasons.
 
 The caller verifies the result with :func:`kickopt.simulate`; nothing here reports a goal.
 """
@@ -702,9 +703,13 @@ def _verify(kick, scenario, model, integrator, save_samples):
     return flight, jnp.where(flight.crossed, entry, -jnp.inf)
 
 
+# RK4 step of the Monte Carlo and tolerance evaluations: judged to ~1 µm at the line
+# (benchmarks/README.md), far below the execution noise they sample.
+EVALUATION_STEP_S = 0.05
 # Kicks per call of the evaluation program: P(goal) and the tolerance scans pad to whole
 # chunks, so one compiled program serves both.
 EVALUATION_CHUNK = 2048
+EVALUATION_BLOCK = 128
 
 
 def _outcome_chunk(params, scenario, model, integrator):
@@ -712,7 +717,11 @@ def _outcome_chunk(params, scenario, model, integrator):
         flight = simulate_unjitted(_kick(p), scenario, model, integrator)
         return flight.outcome, flight.wall_clearance_m
 
-    return jax.vmap(one)(params)
+    # Blocks of EVALUATION_BLOCK lanes one after another: a block's working set stays in
+    # cache (measured 2048 -> 128 lanes: 0.60 -> 0.33 s for 10^4 kicks).
+    blocks = params.reshape(-1, EVALUATION_BLOCK, params.shape[-1])
+    codes, gaps = jax.lax.map(jax.vmap(one), blocks)
+    return codes.reshape(-1), gaps.reshape(-1)
 
 
 def _outcomes(params, scenario, model, integrator):
@@ -732,8 +741,9 @@ def _outcomes(params, scenario, model, integrator):
 
 def evaluation_integrator(integrator: AbstractIntegrator) -> RK4:
     """The RK4 used for Monte Carlo P(goal) and tolerance scans: 50 ms steps (10^4 flights)."""
-    return RK4(step_s=SEARCH_STEP_S,
-               t_max_s=min(integrator.t_max_s, 4.0))
+    # Unrolled stages: twice the throughput of 10^4-lane batches, for a second more compile.
+    return RK4(step_s=EVALUATION_STEP_S, t_max_s=min(integrator.t_max_s, 4.0),
+               unroll_stages=True)
 
 
 def p_goal(
