@@ -82,7 +82,7 @@ def call(name: str, fn: Callable, *args):
         try:
             blob = pickle.loads(path.read_bytes())
             _loaded[key] = (jax.export.deserialize(blob["program"]), blob["out_tree"])
-        except (OSError, pickle.UnpicklingError, KeyError, ValueError, EOFError):
+        except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
             _loaded[key] = _export(path, fn, static, treedef, leaves)
     exported, out_tree = _loaded[key]
     if exported is None:  # not exportable (e.g. a host callback): plain jit
