@@ -136,17 +136,14 @@ def run_solve(args: argparse.Namespace) -> int:
     r = float(scenario.ball_radius_m)
     target_margin = min(0.5 * float(scenario.goal_width_m) - r - abs(target.x_m),
                         float(scenario.goal_height_m) - r - target.z_m)
-    if target_margin < entry_req:
-        print(f"kickopt solve: {target.name} ({target.x_m:+.3f}, {target.z_m:.3f}) m is not a "
-              f"clean goal: a ball centred there is {target_margin:+.3f} m inside the "
-              f"clean-entry opening (needs >= {entry_req:g} m, half --clearance); move the "
-              "target or lower --clearance", file=sys.stderr)
-        return EXIT_UNREACHABLE
+    # A target that is itself no clean goal (seed 001's band touches a futsal post) is still
+    # solved for, the target alone, and the output says what the kick then does.
+    clean_target = target_margin >= entry_req
     kw = dict(free=free, fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
               clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
     start = time.perf_counter()
     result = solve(scenario, (target.x_m, target.z_m), model, integrator,
-                   entry_clearance_m=entry_req, **kw)
+                   entry_clearance_m=entry_req if clean_target else None, **kw)
     kick = result.kick
     # Never trust the search: the answer is what `simulate` says about the returned kick.
     flight, entry = verify(kick, scenario, model, integrator, args.plot is not None)
@@ -158,7 +155,7 @@ def run_solve(args: argparse.Namespace) -> int:
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
     entry = float(entry)
     goal = int(flight.outcome) == Outcome.GOAL and entry >= entry_req - 1e-4
-    if not (crossed and miss <= 1e-3 and wall_ok and goal):
+    if not (crossed and miss <= 1e-3 and wall_ok and (goal or not clean_target)):
         why = _unreachable(args, scenario, model, integrator, target, free, kw, miss, crossed,
                            wall_clearance)
         print(f"kickopt solve: {why}", file=sys.stderr)
@@ -168,6 +165,13 @@ def run_solve(args: argparse.Namespace) -> int:
     tol = tolerances(kick, scenario, model, free, clearance_m=wall_clearance)
     units = kick.to_cli_units()
     notes = list(target.notes)
+    if not clean_target and notes:
+        notes[0] += f"; the kick hits it and is {outcome.upper()}"
+    elif not clean_target:
+        notes.append(f"{target.name} is not a clean goal with --clearance {args.clearance:g}: "
+                     f"the ball centred there has {target_margin:+.3f} m of the "
+                     f"{entry_req:g} m a clean entry needs; the kick hits the target and is "
+                     f"{outcome.upper()}")
     if model.name == "seed-corner":
         notes.append("seed-corner ignores spin: its spin axis is fixed by gamma = 83 deg; its "
                      "K implies a ball radius of 0.22 m")
@@ -184,6 +188,7 @@ def run_solve(args: argparse.Namespace) -> int:
         "wall_time_s": wall_time,
         "model": model.name,
         "scenario": scenario.name,
+        "notes": notes,
     }
     if args.plot:
         from ._solve_plot import plot_solution

@@ -135,9 +135,13 @@ def test_corner_top_corner_is_not_a_clean_goal(capsys):
 
 
 def test_unreachable_targets_exit_3(capsys):
-    # A target that is not itself a clean goal is refused before any search.
-    assert main(["solve", "--scenario", "futsal-penalty", "--target", "band"]) == 3
-    assert "is not a clean goal" in capsys.readouterr().err
+    # A target that is not itself a clean goal is solved for, and the output says so: seed
+    # 001's band, 1.40 m out, has the futsal ball touching the post (inner face 1.50 m).
+    code = main(["solve", "--scenario", "futsal-penalty", "--target", "band", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["miss_m"] <= 1e-3
+    assert report["outcome"] != "goal"
+    assert any("is not a clean goal" in note for note in report["notes"])
     # Beyond the speed bound: no 12 m/s kick gets a corner to the goal.
     code = main(["solve", "--target", "centre", "--max-speed", "12", "--json"])
     out, err = capsys.readouterr()
