@@ -154,11 +154,11 @@ if __name__ == "__main__":
     t0, it0, m0, o0 = in_process(corner, TARGET, None)
     print(f"in-process, corner -> top-corner, target only (median of 7, after compile): "
           f"{t0 * 1e3:.1f} ms, {it0} iterations, simulated miss {m0:.1e} m ({o0})")
-    t1, it1, m1, o1 = in_process(corner, TARGET, 0.025)
+    t1, it1, m1, o1 = in_process(corner, TARGET, 0.0)
     print(f"in-process, corner -> top-corner, clean entry (no clean goal exists): "
           f"{t1 * 1e3:.1f} ms, {it1} iterations ({o1})")
     fk_target = (-3.5, 2.28)
-    t2, it2, m2, o2 = in_process(free_kick, fk_target, 0.025)
+    t2, it2, m2, o2 = in_process(free_kick, fk_target, 0.0)
     print(f"in-process, free kick -> top-corner, clean entry: {t2 * 1e3:.1f} ms, {it2} "
           f"iterations, simulated miss {m2:.1e} m ({o2})")
     ts, nfev, njev, best = scipy_solve()

@@ -80,10 +80,12 @@ RADIUS_SHRINK, RADIUS_GROW = 0.5, 1.5
 MAX_CURVATURE = 1e3
 CONVERGED_STEP = 1e-5
 MISS_TOLERANCE_M = 1e-3
-# Clean entry (Law 10): the whole ball must pass the line. Named targets are ``clearance``
-# inside the frame at y = 0; half of that is left for the oblique path through the line, so
-# the default requirement is ``clearance / 2`` between the ball and the frame while it enters.
-ENTRY_FRACTION = 0.5
+# Clean entry (Law 10): the whole ball passes the line touching neither post nor bar. Named
+# targets are ``clearance`` inside the frame at y = 0; the entry itself only has to be clean
+# (the search keeps CONSTRAINT_SLACK_M to spare): requiring part of ``clearance`` there too
+# rules out every penalty into a top corner without curl (it arrives 18 deg off square and
+# drifts 3.6 cm outwards across the line).
+ENTRY_FRACTION = 0.0
 # Temperature of the search's soft minimum over the frame's edges, m.
 SOFTMIN_M = 0.001
 
@@ -605,7 +607,7 @@ def solve(
     prefer: str = "effort",
     noise: Noise | None = None,
     clearance_m: float = 0.05,
-    entry_clearance_m: float | None = 0.025,
+    entry_clearance_m: float | None = 0.0,
     num_starts: int = 8,
     num_noise_samples: int = 32,
     seed: int = 0,

@@ -138,7 +138,7 @@ def run_solve(args: argparse.Namespace) -> int:
                         float(scenario.goal_height_m) - r - target.z_m)
     # A target that is itself no clean goal (seed 001's band touches a futsal post) is still
     # solved for, the target alone, and the output says what the kick then does.
-    clean_target = target_margin >= entry_req
+    clean_target = target_margin > entry_req + 1e-9
     kw = dict(free=free, fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
               clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
     start = time.perf_counter()
