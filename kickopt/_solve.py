@@ -65,10 +65,10 @@ SEARCH_ITERATIONS = 60
 GIVE_UP_ITERATIONS = 20
 RESTORE_ITERATIONS = 5
 # Gauss-Newton far from the target (metres of residual), SQP within it.
-NEAR_M = 0.05
+NEAR_M = 0.15
 # A tangential step may leave the constraints by this much (the next normal step, Newton's
 # method, returns quadratically).
-STRAY_M = 0.05
+STRAY_M = 0.15
 # Levenberg-Marquardt damping of the Gauss-Newton steps (m^2; J J^T is of order 1 m^2).
 DAMPING_M2 = 1e-4
 # Largest step in the unbounded variables (a logistic unit is a quarter of the range).
