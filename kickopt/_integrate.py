@@ -122,6 +122,58 @@ def _hermite(s, h, y0, f0, y1, f1):
     )
 
 
+def locate_on_steps(
+    y0: Float[Array, "E 9"],
+    f0: Float[Array, "E 9"],
+    y1: Float[Array, "E 9"],
+    f1: Float[Array, "E 9"],
+    a_mat: Float[Array, "E 9"],
+    c_vec: Float[Array, " E"],
+    h: Float[Array, ""],
+    iterations: int,
+) -> tuple[Float[Array, " E"], Float[Array, "E 9"], Float[Array, "E 9"]]:
+    """Where each affine event function ``a · y + c`` crosses zero within its bracketing step.
+
+    The event function on a step's cubic Hermite interpolant is a scalar cubic in the step
+    fraction ``s``: Newton on that cubic is a handful of scalar operations per event instead
+    of interpolating all nine components each iteration. It is iterated without derivatives
+    (in a loop: one copy in the program) and then once with them, which carries the exact
+    implicit derivative ``ds = -dg / g'(s)`` at the root.
+
+    Arguments:
+        y0, f0, y1, f1: state and vector field at both ends of each event's step.
+        a_mat, c_vec: the event functions (:func:`event_matrix`).
+        h: the step, s.
+        iterations: Newton iterations without derivatives.
+
+    Returns:
+        ``(s, state, rate)``: the step fraction of each root, and the interpolated state and
+        its time derivative there.
+    """
+    g0 = jnp.sum(a_mat * y0, axis=1) + c_vec
+    g1 = jnp.sum(a_mat * y1, axis=1) + c_vec
+    d0 = h * jnp.sum(a_mat * f0, axis=1)
+    d1 = h * jnp.sum(a_mat * f1, axis=1)
+
+    def newton(s, coefficients):
+        g0, g1, d0, d1 = coefficients
+        s2 = s * s
+        value = ((2 * s2 * s - 3 * s2 + 1) * g0 + (s2 * s - 2 * s2 + s) * d0
+                 + (-2 * s2 * s + 3 * s2) * g1 + (s2 * s - s2) * d1)
+        slope = ((6 * s2 - 6 * s) * g0 + (3 * s2 - 4 * s + 1) * d0
+                 + (-6 * s2 + 6 * s) * g1 + (3 * s2 - 2 * s) * d1)
+        return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
+
+    coefficients = (g0, g1, d0, d1)
+    frozen = jax.lax.stop_gradient(coefficients)
+    s = jnp.clip(frozen[0] / (frozen[0] - frozen[1] + 1e-300), 0.0, 1.0)
+    s = jax.lax.fori_loop(0, iterations, lambda _, s: newton(s, frozen), s)
+    s = newton(s, coefficients)
+    state = jax.vmap(_hermite, in_axes=(0, None, 0, 0, 0, 0))(s, h, y0, f0, y1, f1)
+    rate = jax.vmap(_hermite_rate, in_axes=(0, None, 0, 0, 0, 0))(s, h, y0, f0, y1, f1)
+    return s, state, rate
+
+
 class AbstractIntegrator(eqx.Module):
     """Integrates a model from a launch state to the ground or ``t_max``."""
 
@@ -259,41 +311,12 @@ class RK4(AbstractIntegrator):
             step, init, jnp.arange(self.num_steps, dtype=y0.dtype)
         )
 
-        # Every event function is affine in the state, so on a step's cubic Hermite
-        # interpolant it is a scalar cubic in s: Newton on that cubic is a handful of scalar
-        # operations per event instead of interpolating all nine components each iteration.
         t0, b0, b1 = brackets
         c0, c1 = jnp.split(jax.vmap(field)(jnp.concatenate([b0, b1])), 2)
         a_mat, c_vec = event_matrix(events, y0.dtype)
-        g0 = jnp.sum(a_mat * b0, axis=1) + c_vec
-        g1 = jnp.sum(a_mat * b1, axis=1) + c_vec
-        d0 = h * jnp.sum(a_mat * c0, axis=1)
-        d1 = h * jnp.sum(a_mat * c1, axis=1)
-
-        def cubic(s, g0, g1, d0, d1):
-            s2 = s * s
-            value = ((2 * s2 * s - 3 * s2 + 1) * g0 + (s2 * s - 2 * s2 + s) * d0
-                     + (-2 * s2 * s + 3 * s2) * g1 + (s2 * s - s2) * d1)
-            slope = ((6 * s2 - 6 * s) * g0 + (3 * s2 - 4 * s + 1) * d0
-                     + (-6 * s2 + 6 * s) * g1 + (3 * s2 - 2 * s) * d1)
-            return value, slope
-
-        def newton(s, coefficients):
-            value, slope = cubic(s, *coefficients)
-            return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
-
-        # Iterate without derivatives (in a loop: one copy in the program), then take one
-        # Newton step with them: at the root that step carries the exact implicit derivative
-        # ds = -dg / g'(s).
-        coefficients = (g0, g1, d0, d1)
-        frozen = jax.lax.stop_gradient(coefficients)
-        s = jnp.clip(frozen[0] / (frozen[0] - frozen[1] + 1e-300), 0.0, 1.0)
-        s = jax.lax.fori_loop(0, self.newton_iterations, lambda _, s: newton(s, frozen), s)
-        s = newton(s, coefficients)
+        s, event_state, event_rate = locate_on_steps(b0, c0, b1, c1, a_mat, c_vec, h,
+                                                     self.newton_iterations)
         event_t = t0 + s * h
-        event_state = jax.vmap(_hermite, in_axes=(0, None, 0, 0, 0, 0))(s, h, b0, c0, b1, c1)
-        event_rate = jax.vmap(_hermite_rate, in_axes=(0, None, 0, 0, 0, 0))(s, h, b0, c0, b1,
-                                                                             c1)
         event_t = jnp.where(found, event_t, jnp.nan)
         end_t = jnp.where(landed, event_t[-1], self.num_steps * h)
         end_state = jnp.where(landed, event_state[-1], y_last)

@@ -18,7 +18,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
+from ._integrate import locate_on_steps
 from ._models import AbstractModel
+
+NEWTON_ITERATIONS = 5
 
 
 class Crossings(NamedTuple):
@@ -93,33 +96,8 @@ def shoot(
     init = (jnp.asarray(0), y0, f0, jnp.zeros(num, bool), (zeros, zeros, zeros, zeros))
     _, y_end, _, found, (b0, c0, b1, c1) = jax.lax.while_loop(cond, body, init)
 
-    # The plane value is affine in the state, so on the Hermite interpolant it is a cubic in
-    # the step fraction s: Newton on that cubic, iterated without derivatives and then once
-    # with them (which carries the exact implicit derivative at the root).
-    g0 = jnp.sum(normals * b0[:, :3], axis=1) - offsets
-    g1 = jnp.sum(normals * b1[:, :3], axis=1) - offsets
-    d0 = h * jnp.sum(normals * c0[:, :3], axis=1)
-    d1 = h * jnp.sum(normals * c1[:, :3], axis=1)
-
-    def newton(s, coefficients):
-        g0, g1, d0, d1 = coefficients
-        s2 = s * s
-        value = ((2 * s2 * s - 3 * s2 + 1) * g0 + (s2 * s - 2 * s2 + s) * d0
-                 + (-2 * s2 * s + 3 * s2) * g1 + (s2 * s - s2) * d1)
-        slope = ((6 * s2 - 6 * s) * g0 + (3 * s2 - 4 * s + 1) * d0
-                 + (-6 * s2 + 6 * s) * g1 + (3 * s2 - 2 * s) * d1)
-        return jnp.clip(s - value / jnp.where(slope == 0.0, 1.0, slope), 0.0, 1.0)
-
-    coefficients = (g0, g1, d0, d1)
-    frozen = jax.lax.stop_gradient(coefficients)
-    s = jnp.clip(frozen[0] / (frozen[0] - frozen[1] + 1e-300), 0.0, 1.0)
-    s = jax.lax.fori_loop(0, 5, lambda _, s: newton(s, frozen), s)
-    s = newton(s, coefficients)[:, None]
-    s2 = s * s
-    state = ((2 * s2 * s - 3 * s2 + 1) * b0 + (s2 * s - 2 * s2 + s) * h * c0
-             + (-2 * s2 * s + 3 * s2) * b1 + (s2 * s - s2) * h * c1)
-    rate = ((6 * s2 - 6 * s) * b0 / h + (3 * s2 - 4 * s + 1) * c0
-            + (-6 * s2 + 6 * s) * b1 / h + (3 * s2 - 2 * s) * c1)
+    a_mat = jnp.concatenate([normals, jnp.zeros((num, 6), y0.dtype)], axis=1)
+    _, state, rate = locate_on_steps(b0, c0, b1, c1, a_mat, -offsets, h, NEWTON_ITERATIONS)
     return Crossings(
         crossed=found,
         state=jnp.where(found[:, None], state, y_end),
