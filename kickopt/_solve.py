@@ -807,9 +807,10 @@ def tolerances(
         integrator: default :func:`evaluation_integrator` of ``RK4()``.
 
     Returns:
-        ``{name: {"minus": ..., "plus": ..., "unit": ...}}`` in CLI units, resolved to
-        ``span / (points - 1)``; ``None`` where the kick itself does not score, a bound of
-        the scan where it scores to the end of the scan.
+        ``{name: {"minus": ..., "plus": ..., "unit": ..., "resolution": ...}}`` in CLI
+        units, resolved to ``resolution = span / (points - 1)`` (0 means narrower than
+        that); ``None`` where the kick itself does not score, a bound of the scan where it
+        scores to the end of the scan.
     """
     integrator = evaluation_integrator(RK4()) if integrator is None else integrator
     units = {"speed": ("m/s", 1.0), "elevation": ("deg", math.radians(1.0)),
@@ -833,7 +834,8 @@ def tolerances(
         grid = grids[name]
         mid = TOLERANCE_POINTS // 2
         if not good[mid]:
-            out[name] = {"minus": None, "plus": None, "unit": units[name][0]}
+            out[name] = {"minus": None, "plus": None, "unit": units[name][0],
+                         "resolution": float(grid[1] - grid[0])}
             continue
         hi = mid
         while hi + 1 < TOLERANCE_POINTS and good[hi + 1]:
@@ -842,5 +844,6 @@ def tolerances(
         while lo - 1 >= 0 and good[lo - 1]:
             lo -= 1
         out[name] = {"minus": float(-grid[lo]), "plus": float(grid[hi]),
+                     "resolution": float(grid[1] - grid[0]),
                      "unit": units[name][0]}
     return out

@@ -221,8 +221,12 @@ def run_solve(args: argparse.Namespace) -> int:
         ("P(goal)", f"{prob:.3f} (Monte Carlo, 10^4 kicks; noise {sigma})"),
     ]
     for name, t in tol.items():
+        def side(value, sign, t=t):
+            # Zero means the next point of the scan already misses: narrower than its step.
+            return f"{sign}{abs(value):.2f}" if value else f"{sign}(<{t['resolution']:.2f})"
+
         window = ("none: the kick itself does not score" if t["minus"] is None else
-                  f"-{abs(t['minus']):.2f} / +{abs(t['plus']):.2f} {t['unit']}")
+                  f"{side(t['minus'], '-')} / {side(t['plus'], '+')} {t['unit']}")
         rows.append((f"tolerance {name}", window))
     rows += [("prefer", args.prefer), ("free", ", ".join(free)),
              ("iterations", str(report["iterations"])),
