@@ -51,6 +51,27 @@ def opening_margin(
     return jnp.where((dx <= 0.0) & (dz <= 0.0), inside, outside)
 
 
+def centre_past_line(
+    position_m: Float[Array, "3"],
+    velocity_mps: Float[Array, "3"],
+    radius_m: Float[Array, ""],
+    accel_mps2: Float[Array, "3"] | None = None,
+) -> Float[Array, "3"]:
+    """Ball centre where it reaches ``y = r`` (the whole ball over the line, Law 10).
+
+    Arguments:
+        position_m, velocity_mps: ball centre and velocity where it crosses ``y = 0``.
+        radius_m: ball radius, m.
+        accel_mps2: acceleration there (default zero), for the path bent across the line.
+
+    Returns:
+        The centre on the path ``p + v τ + a τ²/2`` at ``τ = r / v_y``, m.
+    """
+    accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
+    tau = radius_m / velocity_mps[1]
+    return position_m + tau * velocity_mps + 0.5 * tau * tau * accel
+
+
 def _box_distance(points, lo, hi):
     # Signed: minus the depth inside a box, so that a path through a post still has a
     # gradient pointing out of it; the floor keeps the derivative finite on the surface.
@@ -192,8 +213,7 @@ def classify(
     r = scenario.ball_radius_m
     # Law 10: the whole ball must pass the whole line, i.e. the centre reaches y = r.
     accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
-    tau = r / velocity_mps[1]
-    behind = position_m + tau * velocity_mps + 0.5 * tau * tau * accel
+    behind = centre_past_line(position_m, velocity_mps, r, accel)
     clean = (jnp.abs(behind[0]) <= 0.5 * scenario.goal_width_m - r) & (
         behind[2] <= scenario.goal_height_m - r
     )

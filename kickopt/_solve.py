@@ -38,7 +38,13 @@ from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import TWO_PI, Kick, launch_state
 from ._models import AbstractModel
-from ._outcome import Outcome, _box_distance, wall_clearance, woodwork_distances
+from ._outcome import (
+    Outcome,
+    _box_distance,
+    centre_past_line,
+    wall_clearance,
+    woodwork_distances,
+)
 from ._scenario import Scenario
 from ._shooting import shoot
 
@@ -49,9 +55,6 @@ PREFERENCES = ("effort", "robust")
 # within a micrometre of 10 ms steps at the goal line (tests/test_solve.py measures the round
 # trip), for 5x fewer sequential steps, which is what a CPU scan costs.
 SEARCH_STEP_S = 0.1
-# The search lets the ball fly on through the ground: the crossing point then moves smoothly
-# as a kick falls short (its z goes below the ball radius) instead of jumping to "no crossing".
-NO_GROUND_Z_M = -1e3
 # Scales that make the preference dimensionless.
 SPEED_SCALE_MPS = 20.0
 SPIN_SCALE_RADPS = TWO_PI * 10.0
@@ -79,7 +82,6 @@ MAX_RADIUS = 1.0
 RADIUS_SHRINK, RADIUS_GROW = 0.5, 1.5
 MAX_CURVATURE = 1e3
 CONVERGED_STEP = 1e-5
-MISS_TOLERANCE_M = 1e-3
 # Clean entry (Law 10): the whole ball passes the line touching neither post nor bar. Named
 # targets are ``clearance`` inside the frame at y = 0; the entry itself only has to be clean
 # (the search keeps CONSTRAINT_SLACK_M to spare): requiring part of ``clearance`` there too
@@ -186,17 +188,25 @@ def entry_margin(
 def _entry_room(position_m, velocity_mps, scenario, accel_mps2=None):
     """Room to each edge of the opening behind the line (2) and to each post and the bar."""
     r = scenario.ball_radius_m
-    vy = jnp.maximum(velocity_mps[1], 1e-3)
-    velocity = velocity_mps.at[1].set(vy)
+    velocity = _forward(velocity_mps)
     accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
-    tau = r / vy
-    behind = position_m + tau * velocity + 0.5 * tau * tau * accel
+    return jnp.concatenate([_opening_room(position_m, velocity, scenario, accel),
+                            woodwork_distances(position_m, velocity, scenario, accel) - r])
+
+
+def _forward(velocity_mps):
+    # The entry geometry divides by v_y: keep it positive where there is no crossing.
+    return velocity_mps.at[1].set(jnp.maximum(velocity_mps[1], 1e-3))
+
+
+def _opening_room(position_m, velocity_mps, scenario, accel_mps2):
+    """Room to the post line and under the bar where the whole ball is over the line, m."""
+    r = scenario.ball_radius_m
+    behind = centre_past_line(position_m, velocity_mps, r, accel_mps2)
     # |x| smoothed at the centre line, where no edge is near.
     abs_x = jnp.sqrt(behind[0] ** 2 + 1e-6)
-    opening = jnp.stack([0.5 * scenario.goal_width_m - r - abs_x,
-                         scenario.goal_height_m - r - behind[2]])
-    return jnp.concatenate([opening, woodwork_distances(position_m, velocity, scenario,
-                                                        accel) - r])
+    return jnp.stack([0.5 * scenario.goal_width_m - r - abs_x,
+                      scenario.goal_height_m - r - behind[2]])
 
 
 def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
@@ -209,8 +219,8 @@ def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
     """
     r, d = scenario.ball_radius_m, scenario.line_width_m
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    vy = jnp.maximum(velocity_mps[1], 1e-3)
-    velocity = velocity_mps.at[1].set(vy)
+    velocity = _forward(velocity_mps)
+    vy = velocity[1]
     accel = accel_mps2
     tau_front, tau_back = (-d - r) / vy, r / vy
     zero = jnp.zeros_like(half)
@@ -235,10 +245,8 @@ def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
     left = room(jnp.stack([-half - d, -d, zero]), jnp.stack([-half, zero, height + d]), (0, 1))
     bar = room(jnp.stack([-half - d, -d, height]), jnp.stack([half + d, zero, height + d]),
                (1, 2))
-    tau = r / vy
-    behind = position_m + tau * velocity + 0.5 * tau * tau * accel
-    abs_x = jnp.sqrt(behind[0] ** 2 + 1e-6)
-    return jnp.stack([half - r - abs_x, height - r - behind[2], right - r, left - r, bar - r])
+    return jnp.concatenate([_opening_room(position_m, velocity, scenario, accel),
+                            jnp.stack([right, left, bar]) - r])
 
 
 def _smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
