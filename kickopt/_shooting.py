@@ -64,37 +64,46 @@ def shoot(
     planes = planes.astype(y0.dtype)
     normals, offsets = planes[:, :3], planes[:, 3]
     num = planes.shape[0]
-
-    def field(y):
-        return model.vector_field(0.0, y)
+    # One vector-field evaluation per loop iteration, the RK4 stage in the carry: the
+    # program holds one copy of the model (and of its tangents) instead of four, which is
+    # what XLA's compile time scales with; the stages run one after another either way.
+    # Stage j evaluates k_{j+2} (j = 0, 1, 2) or, at j = 3, the field at the step's end,
+    # which is also the next step's first stage (FSAL).
+    acc_weight = jnp.asarray([2.0, 2.0, 1.0, 0.0], y0.dtype)
+    next_weight = jnp.asarray([0.5, 1.0, 0.0, 0.5], y0.dtype)
 
     def plane_values(y):
         return normals @ y[:3] - offsets
 
     def body(carry):
-        i, y, f, found, brackets = carry
-        k2 = field(y + 0.5 * h * f)
-        k3 = field(y + 0.5 * h * k2)
-        k4 = field(y + h * k3)
-        y1 = y + (h / 6.0) * (f + 2.0 * k2 + 2.0 * k3 + k4)
-        f1 = field(y1)
-        crossing = (plane_values(y) <= 0.0) & (plane_values(y1) > 0.0) & ~found
+        i, j, y, f, acc, y_end, y_in, found, brackets = carry
+        k = model.vector_field(0.0, y_in)
+        acc = acc + acc_weight[j] * k
+        y_end = jnp.where(j == 2, y + (h / 6.0) * acc, y_end)
+        done = j == 3
+        crossing = (plane_values(y) <= 0.0) & (plane_values(y_end) > 0.0) & ~found & done
         brackets = jax.tree.map(
             lambda old, new: jnp.where(crossing.reshape((-1,) + (1,) * (old.ndim - 1)),
                                        new, old),
             brackets,
-            tuple(jnp.broadcast_to(v, (num,) + v.shape) for v in (y, f, y1, f1)),
+            tuple(jnp.broadcast_to(v, (num,) + v.shape) for v in (y, f, y_end, k)),
         )
-        return i + 1, y1, f1, found | crossing, brackets
+        y, f, acc = (jnp.where(done, y_end, y), jnp.where(done, k, f), jnp.where(done, k, acc))
+        # The next stage's input: from the step's start, or (j = 2) its end.
+        base = jnp.where(j == 2, y_end, y)
+        y_in = base + next_weight[j] * h * k
+        return (i + done, (j + 1) % 4, y, f, acc, y_end, y_in, found | crossing, brackets)
 
     def cond(carry):
-        i, _, _, found, _ = carry
+        i, _, _, _, _, _, _, found, _ = carry
         return (i < max_steps) & ~found[0]
 
     zeros = jnp.zeros((num, 9), y0.dtype)
-    f0 = field(y0)
-    init = (jnp.asarray(0), y0, f0, jnp.zeros(num, bool), (zeros, zeros, zeros, zeros))
-    _, y_end, _, found, (b0, c0, b1, c1) = jax.lax.while_loop(cond, body, init)
+    # The first iteration is a step's last stage at the launch state (step -1 ends at y0):
+    # it evaluates the field there, so that the program needs no second copy of the model.
+    init = (jnp.asarray(-1), jnp.asarray(3), y0, zeros[0], zeros[0], y0, y0,
+            jnp.zeros(num, bool), (zeros, zeros, zeros, zeros))
+    _, _, y_end, _, _, _, _, found, (b0, c0, b1, c1) = jax.lax.while_loop(cond, body, init)
 
     a_mat = jnp.concatenate([normals, jnp.zeros((num, 6), y0.dtype)], axis=1)
     _, state, rate = locate_on_steps(b0, c0, b1, c1, a_mat, -offsets, h, NEWTON_ITERATIONS)

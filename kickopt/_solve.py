@@ -216,6 +216,8 @@ def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
     where it passes closest to one of the box's edges (seen along the edge); those points,
     plus the closest approach to the box's centre (so that a path through a box reads as
     touching it), are taken on the bent path and the box distance evaluated exactly there.
+    The three boxes (right post, left post, bar) are one batched computation: one copy in
+    the compiled program.
     """
     r, d = scenario.ball_radius_m, scenario.line_width_m
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
@@ -224,29 +226,29 @@ def _search_entry_room(position_m, velocity_mps, scenario, accel_mps2):
     accel = accel_mps2
     tau_front, tau_back = (-d - r) / vy, r / vy
     zero = jnp.zeros_like(half)
+    lo = jnp.stack([jnp.stack([half, -d, zero]), jnp.stack([-half - d, -d, zero]),
+                    jnp.stack([-half - d, -d, height])])
+    hi = jnp.stack([jnp.stack([half + d, zero, height + d]), jnp.stack([-half, zero, height + d]),
+                    jnp.stack([half + d, zero, height + d])])
+    # Each box's edges run along one axis (z for the posts, x for the bar): the path is seen
+    # in the plane of the other two, and the edges are the corners of the box there.
+    seen = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 1.0]])
+    corner_of = np.array([[[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0], [.5, .5, .5]],
+                          [[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0], [.5, .5, .5]],
+                          [[0, 0, 0], [0, 0, 1], [0, 1, 0], [0, 1, 1], [.5, .5, .5]]])
 
-    def closest(points, axes):
-        # Path parameter nearest each point, seen in the plane of the two given axes.
-        p0, v = position_m[jnp.asarray(axes)], velocity[jnp.asarray(axes)]
-        tau = ((points - p0) @ v) / (v @ v + 1e-12)
-        return jnp.clip(tau, tau_front, tau_back)
-
-    def room(lo, hi, axes):
-        a, b = axes
-        corners = jnp.stack([jnp.stack([lo[a], lo[b]]), jnp.stack([lo[a], hi[b]]),
-                             jnp.stack([hi[a], lo[b]]), jnp.stack([hi[a], hi[b]]),
-                             0.5 * jnp.stack([lo[a] + hi[a], lo[b] + hi[b]])])
-        tau = jnp.concatenate([jnp.stack([tau_front, tau_back]), closest(corners, axes)])
+    def room(lo, hi, seen, corner_of):
+        points = lo[None, :] + corner_of * (hi - lo)[None, :]
+        v = velocity * seen
+        tau = jnp.clip(((points - position_m[None, :]) @ v) / (velocity @ v + 1e-12),
+                       tau_front, tau_back)
+        tau = jnp.concatenate([jnp.stack([tau_front, tau_back]), tau])
         path = (position_m[None, :] + tau[:, None] * velocity[None, :]
                 + 0.5 * (tau * tau)[:, None] * accel[None, :])
         return jnp.min(_box_distance(path, lo, hi))
 
-    right = room(jnp.stack([half, -d, zero]), jnp.stack([half + d, zero, height + d]), (0, 1))
-    left = room(jnp.stack([-half - d, -d, zero]), jnp.stack([-half, zero, height + d]), (0, 1))
-    bar = room(jnp.stack([-half - d, -d, height]), jnp.stack([half + d, zero, height + d]),
-               (1, 2))
-    return jnp.concatenate([_opening_room(position_m, velocity, scenario, accel),
-                            jnp.stack([right, left, bar]) - r])
+    rooms = jax.vmap(room)(lo, hi, jnp.asarray(seen, lo.dtype), jnp.asarray(corner_of, lo.dtype))
+    return jnp.concatenate([_opening_room(position_m, velocity, scenario, accel), rooms - r])
 
 
 def _smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
