@@ -1,5 +1,5 @@
 """``python -m kickopt``."""
 
-from ._cli import main
+from ._cli import console
 
-raise SystemExit(main())
+console()

@@ -275,5 +275,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def console() -> None:
+    """The ``kickopt`` console script: :func:`main`, then a prompt exit.
+
+    Tearing down the interpreter with JAX and its compiled programs loaded takes a quarter
+    of a second here, as long as the rest of a warm ``kickopt solve``. Every file the CLI
+    writes is complete (atomic replace, fsynced logs) before :func:`main` returns, so the
+    process flushes its output, waits for any background compile, and ends without it.
+    """
+    code = main()
+    from . import _programs
+
+    _programs.wait()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, OSError):  # e.g. `kickopt solve | head`: output was cut
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console()

@@ -9,6 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._arrays import as_array
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -46,7 +48,7 @@ class Kick(NamedTuple):
         """Build a kick from CLI units: degrees and revolutions per second."""
         # Host-side numpy: an eager jnp operation would compile a program of its own.
         def si(value, scale):
-            return jnp.asarray(np.asarray(value, dtype=float) * scale)
+            return as_array(np.asarray(value, dtype=float) * scale)
 
         radian = math.pi / 180.0
         return cls(si(speed_mps, 1.0), si(elevation_deg, radian), si(azimuth_deg, radian),

@@ -16,12 +16,24 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._arrays import as_array
 from ._presets import AIR_DENSITY_KGPM3, FOOTBALL, GRAVITY_MPS2, Ball
 
 
 def _safe_norm(v: Float[Array, 3], eps: float) -> Float[Array, ""]:
     # The plain norm has a NaN gradient at zero (zero spin is common); eps keeps it finite.
     return jnp.sqrt(jnp.sum(v * v) + eps * eps)
+
+
+def _cross(a: Float[Array, 3], b: Float[Array, 3]) -> Float[Array, 3]:
+    # jnp.cross is general (any axes, broadcasting): 28 operations where these take 15, in
+    # every trace and compile of the integrators that call the model at each stage.
+    a1, a2 = jnp.roll(a, -1), jnp.roll(a, -2)
+    b1, b2 = jnp.roll(b, -1), jnp.roll(b, -2)
+    return a1 * b2 - a2 * b1
+
+
+_UP = (0.0, 0.0, 1.0)
 
 
 class AbstractModel(eqx.Module):
@@ -49,13 +61,13 @@ class Vacuum(AbstractModel):
         gravity_mps2: gravitational acceleration, m/s^2.
     """
 
-    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=GRAVITY_MPS2)
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=as_array, default=GRAVITY_MPS2)
 
     name: ClassVar[str] = "vacuum"
 
     def vector_field(self, t, state):
         velocity = state[3:6]
-        accel = jnp.zeros(3, velocity.dtype).at[2].set(-self.gravity_mps2)
+        accel = -self.gravity_mps2 * jnp.asarray(_UP, velocity.dtype)
         return jnp.concatenate([velocity, accel, jnp.zeros(3, velocity.dtype)])
 
 
@@ -79,10 +91,10 @@ class SeedCorner(AbstractModel):
         gravity_mps2: the paper's g = 9.8.
     """
 
-    drag_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.2)
-    lift_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.05)
-    gamma_rad: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=math.radians(83.0))
-    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=9.8)
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=as_array, default=0.2)
+    lift_coefficient: Float[Array, ""] = eqx.field(converter=as_array, default=0.05)
+    gamma_rad: Float[Array, ""] = eqx.field(converter=as_array, default=math.radians(83.0))
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=as_array, default=9.8)
 
     name: ClassVar[str] = "seed-corner"
 
@@ -100,8 +112,8 @@ class SeedCorner(AbstractModel):
         k_l = SEED_CORNER_K_FACTOR * self.lift_coefficient
         accel = (
             -k_d * speed * velocity
-            + k_l * speed * jnp.cross(velocity, self.spin_axis.astype(velocity.dtype))
-            - jnp.zeros(3, velocity.dtype).at[2].set(self.gravity_mps2)
+            + k_l * speed * _cross(velocity, self.spin_axis.astype(velocity.dtype))
+            - self.gravity_mps2 * jnp.asarray(_UP, velocity.dtype)
         )
         return jnp.concatenate([velocity, accel, jnp.zeros(3, velocity.dtype)])
 
@@ -142,7 +154,7 @@ class GoffCarreDrag(AbstractDragLaw):
 class ConstantDrag(AbstractDragLaw):
     """A constant drag coefficient (e.g. Goff & Carré 2009's C_D = 0.2 comparison)."""
 
-    drag_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.2)
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=as_array, default=0.2)
 
     def __call__(self, speed_mps, spin_ratio):
         return self.drag_coefficient + jnp.zeros_like(speed_mps)
@@ -164,8 +176,8 @@ class SaturatingLift(AbstractLiftLaw):
     real free kicks.
     """
 
-    c_max: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.375)
-    s_half: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.102)
+    c_max: Float[Array, ""] = eqx.field(converter=as_array, default=0.375)
+    s_half: Float[Array, ""] = eqx.field(converter=as_array, default=0.102)
 
     def __call__(self, spin_ratio):
         return self.c_max * spin_ratio / (self.s_half + spin_ratio)
@@ -174,7 +186,7 @@ class SaturatingLift(AbstractLiftLaw):
 class ConstantLift(AbstractLiftLaw):
     """A constant lift coefficient, applied whenever the ball spins."""
 
-    lift_coefficient: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=0.25)
+    lift_coefficient: Float[Array, ""] = eqx.field(converter=as_array, default=0.25)
 
     def __call__(self, spin_ratio):
         # Smoothly zero at S = 0, so that a non-spinning ball has no Magnus force.
@@ -204,16 +216,16 @@ class Aero(AbstractModel):
         lift: the lift law.
     """
 
-    radius_m: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=FOOTBALL.ball.radius_m)
-    mass_kg: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=FOOTBALL.ball.mass_kg)
+    radius_m: Float[Array, ""] = eqx.field(converter=as_array, default=FOOTBALL.ball.radius_m)
+    mass_kg: Float[Array, ""] = eqx.field(converter=as_array, default=FOOTBALL.ball.mass_kg)
     air_density_kgpm3: Float[Array, ""] = eqx.field(
-        converter=jnp.asarray, default=AIR_DENSITY_KGPM3
+        converter=as_array, default=AIR_DENSITY_KGPM3
     )
-    gravity_mps2: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=GRAVITY_MPS2)
+    gravity_mps2: Float[Array, ""] = eqx.field(converter=as_array, default=GRAVITY_MPS2)
     wind_mps: Float[Array, 3] = eqx.field(
-        converter=jnp.asarray, default=(0.0, 0.0, 0.0)
+        converter=as_array, default=(0.0, 0.0, 0.0)
     )
-    spin_decay_s: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=SPIN_DECAY_TIME_S)
+    spin_decay_s: Float[Array, ""] = eqx.field(converter=as_array, default=SPIN_DECAY_TIME_S)
     # Factories, not instances: no arrays may be made at import, before x64 is enabled.
     drag: AbstractDragLaw = eqx.field(default_factory=GoffCarreDrag)
     lift: AbstractLiftLaw = eqx.field(default_factory=SaturatingLift)
@@ -241,8 +253,8 @@ class Aero(AbstractModel):
         spin_ratio = self.radius_m * spin_perp_norm / speed
         k = self.drag_factor_per_m
         drag = -k * self.drag(speed, spin_ratio) * speed * v_rel
-        magnus = k * self.lift(spin_ratio) * speed * jnp.cross(spin_perp / spin_perp_norm, v_rel)
-        gravity = jnp.zeros(3, dtype).at[2].set(-self.gravity_mps2)
+        magnus = k * self.lift(spin_ratio) * speed * _cross(spin_perp / spin_perp_norm, v_rel)
+        gravity = -self.gravity_mps2 * jnp.asarray(_UP, dtype)
         return jnp.concatenate([velocity, drag + magnus + gravity, -spin / self.spin_decay_s])
 
 

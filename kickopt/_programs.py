@@ -15,6 +15,7 @@ CLI, next to the compilation cache; library calls and tests run the functions di
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import hashlib
 import os
@@ -28,14 +29,24 @@ import jax
 
 _directory: Path | None = None
 _loaded: dict[str, tuple] = {}
+_pending: dict[str, concurrent.futures.Future] = {}
 _jitted: dict[Callable, Callable] = {}
+_executor: concurrent.futures.ThreadPoolExecutor | None = None
 
 
 def enable(directory: Path | None) -> None:
     """Keep exported programs in ``directory`` (``None`` turns it off)."""
     global _directory
+    wait()
     _directory = directory
     _loaded.clear()
+    _pending.clear()
+
+
+def wait() -> None:
+    """Wait for background compiles (:func:`prefetch`) to finish."""
+    for future in list(_pending.values()):
+        future.exception()
 
 
 @functools.cache
@@ -59,6 +70,15 @@ def _write_atomically(path: Path, data: bytes) -> None:
         raise
 
 
+def _key(name: str, args) -> tuple[str, list, object, object]:
+    dynamic, static = eqx.partition(args, eqx.is_array)
+    leaves, treedef = jax.tree.flatten(dynamic)
+    signature = repr((name, treedef, static, [(leaf.shape, str(leaf.dtype)) for leaf in leaves],
+                      jax.default_backend()))
+    key = hashlib.blake2s((signature + _source_digest()).encode()).hexdigest()[:32]
+    return key, leaves, static, treedef
+
+
 def call(name: str, fn: Callable, *args):
     """``eqx.filter_jit(fn)(*args)``, through an exported program on disk when enabled.
 
@@ -72,22 +92,58 @@ def call(name: str, fn: Callable, *args):
     """
     if _directory is None:
         return _jit(fn)(*args)
-    dynamic, static = eqx.partition(args, eqx.is_array)
-    leaves, treedef = jax.tree.flatten(dynamic)
-    signature = repr((name, treedef, static, [(leaf.shape, str(leaf.dtype)) for leaf in leaves],
-                      jax.default_backend()))
-    key = hashlib.blake2s((signature + _source_digest()).encode()).hexdigest()[:32]
+    key, leaves, static, treedef = _key(name, args)
     if key not in _loaded:
-        path = _directory / "exported" / f"{name}-{key}.bin"
-        try:
-            blob = pickle.loads(path.read_bytes())
-            _loaded[key] = (jax.export.deserialize(blob["program"]), blob["out_tree"])
-        except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
-            _loaded[key] = _export(path, fn, static, treedef, leaves)
-    exported, out_tree = _loaded[key]
+        future = _pending.pop(key, None)
+        _loaded[key] = (future.result() if future is not None
+                        else _prepare(name, key, fn, static, treedef, leaves))
+    exported, out_tree, compiled = _loaded[key]
     if exported is None:  # not exportable (e.g. a host callback): plain jit
         return _jit(fn)(*args)
+    if compiled is not None:
+        try:
+            return jax.tree.unflatten(out_tree, compiled(*leaves))
+        except (TypeError, ValueError):  # argument types differ from the prefetch's
+            pass
     return jax.tree.unflatten(out_tree, exported.call(*leaves))
+
+
+def prefetch(name: str, fn: Callable, *args) -> None:
+    """Trace (or load) and compile the program :func:`call` will run, in a background thread.
+
+    XLA compiles outside Python's lock, so a program compiles while the caller traces the
+    next one: on a cold start the clean-entry check compiles during the solver's trace.
+    Nothing happens when the cache is off (library calls compile on first use, as jit does).
+
+    Arguments:
+        name, fn: as for :func:`call`.
+        args: arguments of the same shapes, dtypes and static parts as the later call.
+    """
+    global _executor
+    if _directory is None:
+        return
+    key, leaves, static, treedef = _key(name, args)
+    if key in _loaded or key in _pending:
+        return
+    if _executor is None:
+        _executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="kickopt-compile")
+    _pending[key] = _executor.submit(_prepare, name, key, fn, static, treedef, leaves, True)
+
+
+def _prepare(name, key, fn, static, treedef, leaves, compile_now=False):
+    path = _directory / "exported" / f"{name}-{key}.bin"
+    try:
+        blob = pickle.loads(path.read_bytes())
+        exported, out_tree = jax.export.deserialize(blob["program"]), blob["out_tree"]
+    except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
+        exported, out_tree = _export(path, fn, static, treedef, leaves)
+    compiled = None
+    if exported is not None and compile_now:
+        try:
+            compiled = jax.jit(exported.call).lower(*leaves).compile()
+        except Exception:  # noqa: BLE001 (the call compiles it instead)
+            compiled = None
+    return exported, out_tree, compiled
 
 
 def _jit(fn):

@@ -8,6 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._arrays import as_array
 from ._presets import FOOTBALL, FUTSAL, Preset, get_preset
 
 # Law 13 (and Law 17 for corners): opponents stand at least 9.15 m (10 yd) from the ball.
@@ -31,10 +32,10 @@ class Wall(eqx.Module):
         height_m: its height, m.
     """
 
-    centre_m: Float[Array, 2] = eqx.field(converter=jnp.asarray)
-    normal: Float[Array, 2] = eqx.field(converter=jnp.asarray)
-    half_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    height_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    centre_m: Float[Array, 2] = eqx.field(converter=as_array)
+    normal: Float[Array, 2] = eqx.field(converter=as_array)
+    half_width_m: Float[Array, ""] = eqx.field(converter=as_array)
+    height_m: Float[Array, ""] = eqx.field(converter=as_array)
 
 
 class Scenario(eqx.Module):
@@ -51,11 +52,11 @@ class Scenario(eqx.Module):
 
     name: str = eqx.field(static=True)
     preset: str = eqx.field(static=True)
-    ball_position_m: Float[Array, 3] = eqx.field(converter=jnp.asarray)
-    goal_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    goal_height_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    line_width_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    ball_radius_m: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    ball_position_m: Float[Array, 3] = eqx.field(converter=as_array)
+    goal_width_m: Float[Array, ""] = eqx.field(converter=as_array)
+    goal_height_m: Float[Array, ""] = eqx.field(converter=as_array)
+    line_width_m: Float[Array, ""] = eqx.field(converter=as_array)
+    ball_radius_m: Float[Array, ""] = eqx.field(converter=as_array)
     wall: Wall | None = None
 
     @property
@@ -99,7 +100,7 @@ def spot(preset: Preset | str, position_m, name: str = "spot", wall: Wall | None
     return Scenario(
         name=name,
         preset=preset.name,
-        ball_position_m=jnp.asarray(_position(preset, position_m)),
+        ball_position_m=as_array(_position(preset, position_m), float),
         goal_width_m=preset.goal.width_m,
         goal_height_m=preset.goal.height_m,
         line_width_m=preset.goal.line_width_m,
@@ -175,8 +176,8 @@ def free_kick(
         normal = [-pos[0] / distance, -pos[1] / distance]
         centre = [pos[0] + WALL_DISTANCE_M * normal[0], pos[1] + WALL_DISTANCE_M * normal[1]]
         wall = Wall(
-            centre_m=jnp.asarray(centre),
-            normal=jnp.asarray(normal),
+            centre_m=as_array(centre, float),
+            normal=as_array(normal, float),
             half_width_m=0.5 * WALL_PLAYER_WIDTH_M * wall_players,
             height_m=float(wall_height_m),
         )

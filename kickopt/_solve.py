@@ -34,6 +34,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from . import _programs
+from ._arrays import as_array
 from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import TWO_PI, Kick, launch_state
@@ -113,7 +114,7 @@ def default_bounds(max_speed_mps: float = 40.0, min_speed_mps: float = 5.0,
     spin = TWO_PI * max_spin_rps
     lo = [min_speed_mps, math.radians(-5.0), math.radians(-60.0), -spin, -spin]
     hi = [max_speed_mps, math.radians(60.0), math.radians(60.0), spin, spin]
-    return Bounds(jnp.asarray(lo, dtype=float), jnp.asarray(hi, dtype=float))
+    return Bounds(as_array(lo, float), as_array(hi, float))
 
 
 class Noise(NamedTuple):
@@ -131,8 +132,8 @@ class Noise(NamedTuple):
 
     def sigma(self) -> Float[Array, 5]:
         """Standard deviations in parameter order."""
-        return jnp.asarray([self.speed_mps, self.elevation_rad, self.azimuth_rad,
-                            self.spin_radps, self.spin_radps], dtype=float)
+        return as_array([self.speed_mps, self.elevation_rad, self.azimuth_rad,
+                         self.spin_radps, self.spin_radps], float)
 
 
 class SolveResult(NamedTuple):
@@ -381,6 +382,7 @@ class _Carry(NamedTuple):
     radius: Array  # trust radius of the composite step (2-norm in u)
     tangent: Array  # size of that step
     fraction: Array  # fraction of the normal step it took
+    normal: Array  # Gauss-Newton step onto the violated constraints from u_acc
     k: Array
 
 
@@ -409,13 +411,19 @@ def _active_sets(values):
     return is_equality, is_equality | (values < 0.0), is_equality | (values < ACTIVE_BAND_M)
 
 
+def _spd_solve(matrix, rhs):
+    # Cholesky (LAPACK potrf): the systems here are symmetric positive definite, and an LU
+    # solve would add pivot-permutation loops to the program.
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(matrix), rhs)
+
+
 def _normal_step(values, jac, active):
     """Minimum-norm (damped) Gauss-Newton step onto the active constraints."""
     num = values.shape[0]
     res = jnp.where(active, values, 0.0)
     jac_a = jnp.where(active[:, None], jac, 0.0)
     gram = jac_a @ jac_a.T + DAMPING_M2 * jnp.eye(num)
-    return -jac_a.T @ jnp.linalg.solve(gram, res), jac_a
+    return -jac_a.T @ _spd_solve(gram, res), jac_a
 
 
 def _composite_step(values, jac, grad, hessian, radius, mask):
@@ -430,7 +438,7 @@ def _composite_step(values, jac, grad, hessian, radius, mask):
     """
     num = values.shape[0]
     _, violated, candidate = _active_sets(values)
-    b_inv = jnp.linalg.inv(hessian)
+    hessian_factor = jax.scipy.linalg.cho_factor(hessian)
 
     def solve(active):
         n, jac_a = _normal_step(values, jac, active)
@@ -439,17 +447,25 @@ def _composite_step(values, jac, grad, hessian, radius, mask):
         fraction = jnp.minimum(1.0, 0.8 * radius / (size + 1e-300))
         n = n * fraction
         h = grad + hessian @ n
-        kkt = jac_a @ b_inv @ jac_a.T + 1e-12 * jnp.eye(num)
-        lam = jnp.linalg.solve(kkt, -jac_a @ b_inv @ h)
-        t = -b_inv @ (h + jac_a.T @ lam) * mask
+        b_inv_jac = jax.scipy.linalg.cho_solve(hessian_factor, jac_a.T)
+        b_inv_h = jax.scipy.linalg.cho_solve(hessian_factor, h)
+        kkt = jac_a @ b_inv_jac + 1e-12 * jnp.eye(num)
+        lam = _spd_solve(kkt, -jac_a @ b_inv_h)
+        t = -(b_inv_h + b_inv_jac @ lam) * mask
         room = jnp.sqrt(jnp.maximum(radius**2 - (size * fraction) ** 2, 0.0))
         t = t * jnp.minimum(1.0, room / (jnp.linalg.norm(t) + 1e-300))
         return n, t, lam, fraction, h
 
     # An inequality in the band whose multiplier pulls inwards is not binding: drop it and
-    # solve again (a violated one always stays).
-    _, _, lam, _, _ = solve(candidate)
-    n, t, lam, fraction, h = solve(candidate & (violated | (lam <= 0.0)))
+    # solve again (a violated one always stays). Two passes of one loop body: one copy of
+    # the solve in the program.
+    def refine(i, carry):
+        active = jnp.where(i == 0, candidate, candidate & (violated | (carry[2] <= 0.0)))
+        return solve(active)
+
+    zeros = jnp.zeros_like(grad)
+    first = (zeros, zeros, jnp.zeros(num, grad.dtype), jnp.zeros((), grad.dtype), zeros)
+    n, t, lam, fraction, h = jax.lax.fori_loop(0, 2, refine, first)
     predicted = -(h @ t + 0.5 * t @ hessian @ t)
     return n + t, lam, predicted, fraction
 
@@ -471,8 +487,8 @@ def _search_step(c: _Carry, problem: _Problem, robust: bool) -> _Carry:
     _, violated, _ = _active_sets(values)
     viol_new = jnp.linalg.norm(_violation(values))
     viol_old = jnp.linalg.norm(_violation(c.terms.values))
-    n_new, _ = _normal_step(values, jac, violated)
-    projected = pref + grad @ (n_new * mask)
+    n_new = _normal_step(values, jac, violated)[0] * mask
+    projected = pref + grad @ n_new
     # The trial came from a Gauss-Newton step (far away, or in the closing restoration).
     far_old = first | (viol_old >= NEAR_M) | (c.k > SEARCH_ITERATIONS - RESTORE_ITERATIONS)
     actual = c.projected - projected
@@ -508,21 +524,20 @@ def _search_step(c: _Carry, problem: _Problem, robust: bool) -> _Carry:
     terms = jax.tree.map(pick, terms, c.terms)
     pref, projected = pick(pref, c.pref), pick(projected, c.projected)
     jac, grad = pick(jac, c.jac), pick(grad, c.grad)
+    normal = pick(n_new, c.normal)
     values = terms.values
-    _, violated, _ = _active_sets(values)
     # The last iterations only restore the constraints (Gauss-Newton converges in a few):
     # a search that runs out of iterations still ends on the target, if not quite at the
     # preferred point of it.
     far = (jnp.linalg.norm(_violation(values)) >= NEAR_M) | (
         c.k >= SEARCH_ITERATIONS - RESTORE_ITERATIONS)
-    n_far, _ = _normal_step(values, jac, violated)
     du_near, lam, predicted, fraction = _composite_step(values, jac, grad, hessian, radius, mask)
-    du = jnp.where(far, n_far * mask, du_near)
+    du = jnp.where(far, normal, du_near)
     du = du * jnp.minimum(1.0, MAX_STEP / (jnp.max(jnp.abs(du)) + 1e-30))
     return _Carry(u_acc + du, u_acc, terms, pref, projected, jac, grad, hessian,
                   jnp.where(far, 0.0, lam), jnp.where(far, 0.0, predicted), radius,
                   jnp.where(far, 1.0, jnp.linalg.norm(du)), jnp.where(far, 1.0, fraction),
-                  c.k + 1)
+                  normal, c.k + 1)
 
 
 def _search_continues(c: _Carry):
@@ -546,18 +561,31 @@ def _search_init(u0) -> _Carry:
     return _Carry(u0, u0, terms, zero, zero, jnp.zeros((num, n), u0.dtype),
                   jnp.zeros(n, u0.dtype), jnp.eye(n, dtype=u0.dtype), jnp.zeros(num, u0.dtype),
                   zero, jnp.asarray(INITIAL_RADIUS, u0.dtype), jnp.asarray(1.0, u0.dtype),
-                  jnp.asarray(1.0, u0.dtype), jnp.asarray(0))
+                  jnp.asarray(1.0, u0.dtype), jnp.zeros(n, u0.dtype), jnp.asarray(0))
 
 
-def _search_one(u0, problem: _Problem, robust: bool) -> _Carry:
-    """One start's ``lax.while_loop``."""
-    return jax.lax.while_loop(_search_continues, lambda c: _search_step(c, problem, robust),
-                              _search_init(u0))
+def _search_all(u0, problem: _Problem, robust: bool) -> _Carry:
+    """All starts in one ``lax.while_loop`` of vmapped steps; a finished start stays put.
+
+    The same as ``vmap`` of one start's loop, but the step is batched once as it is traced,
+    where batching the loop would re-trace its whole body (twice, to find which carries are
+    batched): the search's trace takes half the time.
+    """
+    continues = jax.vmap(_search_continues)
+    step = jax.vmap(lambda c: _search_step(c, problem, robust))
+
+    def body(c):
+        go = continues(c)
+        return jax.tree.map(
+            lambda new, old: jnp.where(go.reshape((-1,) + (1,) * (old.ndim - 1)), new, old),
+            step(c), c)
+
+    return jax.lax.while_loop(lambda c: jnp.any(continues(c)), body, jax.vmap(_search_init)(u0))
 
 
 def _search_unjitted(starts, problem: _Problem, robust: bool):
     u0 = jax.vmap(lambda p: _unbounded(p, problem.bounds))(starts)
-    final = jax.vmap(lambda u: _search_one(u, problem, robust))(u0)
+    final = _search_all(u0, problem, robust)
     values = final.terms.values
     misses = jnp.hypot(values[:, 0], values[:, 1]) + jnp.abs(values[:, 2])
     misses = jnp.where(jnp.isfinite(misses), misses, jnp.inf)
@@ -661,13 +689,12 @@ def solve(
     fixed_p = np.asarray([float(v) for v in tuple(fixed)[:5]], dtype=float)
     free_mask = np.array([name in free for name in PARAMETERS])
     target = np.asarray(target_xz_m, dtype=float)
-    starts = jnp.asarray(_starts(scenario, target, fixed_p, free_mask, bounds, num_starts))
+    starts = as_array(_starts(scenario, target, fixed_p, free_mask, bounds, num_starts))
     robust = prefer == "robust"
     if robust:
         eps = np.random.default_rng(seed).standard_normal((num_noise_samples, 5))
     else:
         eps = np.zeros((1, 5))
-    as_array = lambda v: jnp.asarray(v, dtype=float)  # noqa: E731
     # Traced numbers, not static: switching the entry constraint off does not recompile.
     # The search needs the geometry only: a scenario without its names (static fields) lets
     # corners, penalties and futsal kicks share one compiled program.
@@ -676,13 +703,13 @@ def solve(
                         line_width_m=scenario.line_width_m, ball_radius_m=scenario.ball_radius_m,
                         wall=scenario.wall)
     problem = _Problem(
-        free=jnp.asarray(free_mask), fixed=jnp.asarray(fixed_p), bounds=bounds,
-        target=jnp.asarray(target),
+        free=as_array(free_mask), fixed=as_array(fixed_p), bounds=bounds,
+        target=as_array(target),
         wall_m=as_array(clearance_m + CONSTRAINT_SLACK_M),
         entry_m=as_array((0.0 if entry_clearance_m is None else entry_clearance_m)
                          + CONSTRAINT_SLACK_M),
         entry_weight=as_array(0.0 if entry_clearance_m is None else 1.0),
-        eps=jnp.asarray(eps), sigma=noise.sigma(), scenario=geometry, model=model,
+        eps=as_array(eps), sigma=noise.sigma(), scenario=geometry, model=model,
         step_s=SEARCH_STEP_S,
         max_steps=math.ceil(integrator.t_max_s / SEARCH_STEP_S - 1e-9),
     )
@@ -702,8 +729,16 @@ def verify(kick: Kick, scenario: Scenario, model: AbstractModel,
         ``(flight, entry_margin_m)``: the :class:`kickopt.Flight` and :func:`entry_margin` of
         its crossing (``-inf`` where it does not cross).
     """
-    kick = Kick(*(jnp.asarray(v, dtype=float) for v in kick))
+    kick = Kick(*(as_array(v, float) for v in kick))
     return _programs.call("verify", _verify, kick, scenario, model, integrator, save_samples)
+
+
+def prefetch_verify(scenario: Scenario, model: AbstractModel, integrator: AbstractIntegrator,
+                    save_samples: bool = False) -> None:
+    """Compile :func:`verify`'s program in the background (CLI start-up; see
+    :func:`kickopt._programs.prefetch`)."""
+    kick = Kick(*(as_array(0.0, float) for _ in range(6)))
+    _programs.prefetch("verify", _verify, kick, scenario, model, integrator, save_samples)
 
 
 def _verify(kick, scenario, model, integrator, save_samples):

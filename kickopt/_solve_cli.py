@@ -8,6 +8,8 @@ import math
 import sys
 import time
 
+import numpy as np
+
 from ._cli import (
     CliError,
     _finite,
@@ -118,12 +120,15 @@ def run_solve(args: argparse.Namespace) -> int:
         Noise,
         default_bounds,
         p_goal,
+        prefetch_verify,
         solve,
         tolerances,
         verify,
     )
     from ._targets import resolve_target
 
+    # The check of the answer compiles while the solver is traced (cold start).
+    prefetch_verify(scenario, model, integrator, args.plot is not None)
     target = resolve_target(args.target, scenario, args.clearance, args.side)
     n = args.noise
     noise = Noise(n.get("speed", 1.0), math.radians(n.get("elevation", 1.0)),
@@ -149,7 +154,7 @@ def run_solve(args: argparse.Namespace) -> int:
     flight, entry = verify(kick, scenario, model, integrator, args.plot is not None)
     wall_time = time.perf_counter() - start
     crossed = bool(flight.crossed)
-    cx, _, cz = (float(v) for v in flight.crossing_position_m)
+    cx, _, cz = (float(v) for v in np.asarray(flight.crossing_position_m))
     miss = math.hypot(cx - target.x_m, cz - target.z_m) if crossed else math.inf
     gap = float(flight.wall_clearance_m)
     wall_ok = scenario.wall is None or gap >= wall_clearance - 1e-6
@@ -234,7 +239,7 @@ def run_solve(args: argparse.Namespace) -> int:
              ("model, integrator", f"{model.name}, {integrator.name}")]
     width = max(len(k) for k, _ in rows)
     print(f"{scenario.name} ({scenario.preset}) from "
-          f"({', '.join(f'{float(v):.2f}' for v in scenario.ball_position_m)}) m")
+          f"({', '.join(f'{float(v):.2f}' for v in np.asarray(scenario.ball_position_m))}) m")
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
     for note in notes:
         print(f"note: {note}")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 from ._scenario import Scenario
 
 TARGETS = ("top-corner", "near-top-corner", "top-left", "top-right", "bottom-left",
@@ -43,7 +45,7 @@ def resolve_target(spec: str, scenario: Scenario, clearance_m: float = 0.05,
     r = float(scenario.ball_radius_m)
     half, height = 0.5 * float(scenario.goal_width_m), float(scenario.goal_height_m)
     x_in, z_top, z_low = half - r - clearance_m, height - r - clearance_m, r + clearance_m
-    ball_x = float(scenario.ball_position_m[0])
+    ball_x = float(np.asarray(scenario.ball_position_m)[0])
     # The far corner; for a ball within 0.5 m of the centre line, the kicker's left (x < 0).
     far = 1.0 if ball_x < -0.5 else -1.0
     named = {
