@@ -1,7 +1,7 @@
 """Inverse-solve benchmark: `top-corner` from a corner with `aero` (and the free kick).
 
 In-process solve after compilation (median of 7); whole `kickopt solve` processes with an
-empty and a warm persistent cache (medians of 3 warm runs); and two peers from the same 8
+empty and a warm persistent cache (medians of 3 empty-cache and 5 warm runs); and two peers from the same 8
 starts on the target alone (no clean-entry constraint, no preference: the peers only hit
 the target): scipy `least_squares` over `solve_ivp` with a goal-plane event, and optax
 L-BFGS (zoom line search, in one `jit`, `lax.while_loop`, vmapped over the starts) on the
@@ -171,11 +171,15 @@ if __name__ == "__main__":
     for label, args in (("corner --target top-corner", ["--target", "top-corner"]),
                         ("--scenario free-kick --target top-corner",
                          ["--scenario", "free-kick", "--target", "top-corner"])):
-        with tempfile.TemporaryDirectory() as cache:
-            cold, rc = whole_process(cache, args)
-            warm = [whole_process(cache, args) for _ in range(3)]
-        print(f"kickopt solve {label}: cold cache {cold:.1f} s, warm median "
-              f"{statistics.median(w for w, _ in warm):.1f} s (exit {rc})")
+        colds = []
+        with tempfile.TemporaryDirectory() as root:
+            for i in range(3):  # each in an empty cache directory
+                cold, rc = whole_process(os.path.join(root, str(i)), args)
+                colds.append(cold)
+            warm = [whole_process(os.path.join(root, "2"), args) for _ in range(5)]
+        print(f"kickopt solve {label}: empty cache median {statistics.median(colds):.2f} s "
+              f"({', '.join(f'{c:.2f}' for c in colds)}), warm median "
+              f"{statistics.median(w for w, _ in warm):.2f} s (exit {rc})")
     times = []
     for _ in range(3):
         t = time.perf_counter()

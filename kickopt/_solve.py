@@ -788,9 +788,9 @@ def _outcomes(params, scenario, model, integrator):
 
 def evaluation_integrator(integrator: AbstractIntegrator) -> RK4:
     """The RK4 used for Monte Carlo P(goal) and tolerance scans: 50 ms steps (10^4 flights)."""
-    # Unrolled stages: twice the throughput of 10^4-lane batches, for a second more compile.
-    return RK4(step_s=EVALUATION_STEP_S, t_max_s=min(integrator.t_max_s, 4.0),
-               unroll_stages=True)
+    # Stages in a loop: in 128-lane blocks the four unrolled stages run no faster (0.05 s per
+    # 2048 kicks either way, measured) and take 0.3 s longer to compile.
+    return RK4(step_s=EVALUATION_STEP_S, t_max_s=min(integrator.t_max_s, 4.0))
 
 
 def p_goal(
