@@ -1,11 +1,11 @@
 """Inverse-solve benchmark: `top-corner` from a corner with `aero` (and the free kick).
 
 In-process solve after compilation (median of 7); whole `kickopt solve` processes with an
-empty and a warm persistent cache (medians of 3 empty-cache and 5 warm runs); and two peers from the same 8
-starts on the target alone (no clean-entry constraint, no preference: the peers only hit
-the target): scipy `least_squares` over `solve_ivp` with a goal-plane event, and optax
-L-BFGS (zoom line search, in one `jit`, `lax.while_loop`, vmapped over the starts) on the
-squared miss through RK4 at the solver's step.
+empty and a warm persistent cache (medians of 3 empty-cache and 5 warm runs); and two peers
+from the same 8 starts on the target alone (no clean-entry constraint, no preference: the
+peers only hit the target): scipy `least_squares` over `solve_ivp` with a goal-plane event,
+and optax L-BFGS (zoom line search, in one `jit`, `lax.while_loop`, vmapped over the starts)
+on the squared miss through RK4 at the solver's step.
 
 Run: .venv/bin/python benchmarks/bench_solve.py
 """

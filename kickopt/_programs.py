@@ -109,11 +109,12 @@ def call(name: str, fn: Callable, *args):
 
 
 def prefetch(name: str, fn: Callable, *args) -> None:
-    """Trace (or load) and compile the program :func:`call` will run, in a background thread.
+    """Trace (or load) the program :func:`call` will run, and compile it in the background.
 
-    XLA compiles outside Python's lock, so a program compiles while the caller traces the
-    next one: on a cold start the clean-entry check compiles during the solver's trace.
-    Nothing happens when the cache is off (library calls compile on first use, as jit does).
+    The trace is Python and runs here; XLA's compile runs outside Python's lock, in a worker
+    thread, while the caller goes on: on a cold start the solver compiles while the
+    clean-entry check is traced, and both compile at once on two cores. Nothing happens
+    when the cache is off (library calls compile on first use, as jit does).
 
     Arguments:
         name, fn: as for :func:`call`.
@@ -125,25 +126,35 @@ def prefetch(name: str, fn: Callable, *args) -> None:
     key, leaves, static, treedef = _key(name, args)
     if key in _loaded or key in _pending:
         return
+    exported, out_tree, _ = _prepare(name, key, fn, static, treedef, leaves)
+    if exported is None:
+        _loaded[key] = (None, None, None)
+        return
+    try:
+        lowered = jax.jit(exported.call).lower(*leaves)
+    except Exception:  # noqa: BLE001 (the call compiles it instead)
+        _loaded[key] = (exported, out_tree, None)
+        return
     if _executor is None:
-        _executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="kickopt-compile")
-    _pending[key] = _executor.submit(_prepare, name, key, fn, static, treedef, leaves, True)
+        _executor = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="kickopt-compile")
+
+    def compile_it():
+        try:
+            return exported, out_tree, lowered.compile()
+        except Exception:  # noqa: BLE001 (the call compiles it instead)
+            return exported, out_tree, None
+
+    _pending[key] = _executor.submit(compile_it)
 
 
-def _prepare(name, key, fn, static, treedef, leaves, compile_now=False):
+def _prepare(name, key, fn, static, treedef, leaves):
     path = _directory / "exported" / f"{name}-{key}.bin"
     try:
         blob = pickle.loads(path.read_bytes())
         exported, out_tree = jax.export.deserialize(blob["program"]), blob["out_tree"]
     except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
         exported, out_tree = _export(path, fn, static, treedef, leaves)
-    compiled = None
-    if exported is not None and compile_now:
-        try:
-            compiled = jax.jit(exported.call).lower(*leaves).compile()
-        except Exception:  # noqa: BLE001 (the call compiles it instead)
-            compiled = None
-    return exported, out_tree, compiled
+    return exported, out_tree, None
 
 
 def _jit(fn):

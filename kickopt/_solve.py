@@ -47,7 +47,7 @@ from ._outcome import (
     woodwork_distances,
 )
 from ._scenario import Scenario
-from ._shooting import shoot
+from ._shooting import Steps, crossings_on_steps, integrate_to_plane
 
 PARAMETERS = ("speed", "elevation", "azimuth", "sidespin", "topspin")
 PREFERENCES = ("effort", "robust")
@@ -295,11 +295,40 @@ class _Problem(eqx.Module):
     max_steps: int = eqx.field(static=True)
 
 
-def _crossing(p, problem: _Problem):
+def _flight(v, problem: _Problem, shift=0.0) -> Steps:
+    """The search integrator's flight of the kick ``params(v) + shift`` up to the goal plane,
+    with its derivatives in ``v`` carried as tangent columns (one per unknown)."""
+    scenario = problem.scenario
+
+    def launch(w):
+        p = _params(w, problem.free, problem.fixed, problem.bounds) + shift
+        return launch_state(_kick(p), scenario.ball_position_m)
+
+    basis = jnp.eye(v.shape[0], dtype=v.dtype)
+    y0, tangents = jax.vmap(lambda t: jax.jvp(launch, (v,), (t,)), out_axes=(None, 1))(basis)
+    return integrate_to_plane(problem.model, jnp.concatenate([y0[:, None], tangents], axis=1),
+                              scenario.planes, problem.step_s, problem.max_steps)
+
+
+def _with_jacobian(fn, steps: Steps):
+    """``fn(steps)`` (a column of :class:`Steps` in, ``(value, aux)`` out) and the Jacobian of
+    its value in the unknowns, pushed forward from the steps' tangent columns."""
+    primal = steps.column(0)
+
+    def value(*arrays):
+        return fn(Steps(steps.found, *arrays))
+
+    def push(*tangents):
+        return jax.jvp(value, tuple(primal[1:]), tangents, has_aux=True)
+
+    out, jac, aux = jax.vmap(push, in_axes=-1, out_axes=(None, -1, None))(*steps.tangents())
+    return out, jac, aux
+
+
+def _crossing(steps: Steps, problem: _Problem):
     """Goal-plane crossing (or end) state and rate, whether it crossed, and the wall gap."""
     scenario = problem.scenario
-    hits = shoot(problem.model, launch_state(_kick(p), scenario.ball_position_m),
-                 scenario.planes, problem.step_s, problem.max_steps)
+    hits = crossings_on_steps(steps, scenario.planes, problem.step_s)
     crossed = hits.crossed[0]
     state, rate = hits.state[0], hits.rate[0]
     if scenario.wall is not None:
@@ -322,9 +351,10 @@ class _Terms(NamedTuple):
     entry: Array
 
 
-def _constraints(p, problem: _Problem) -> _Terms:
-    """Equalities (miss x, miss z, shortfall) and inequalities (wall, entry), m."""
-    state, rate, crossed, gap = _crossing(p, problem)
+def _constraints(steps: Steps, problem: _Problem):
+    """Equalities (miss x, miss z, shortfall) and inequalities (wall, entry), m, and the
+    :class:`_Terms` they came from."""
+    state, rate, crossed, gap = _crossing(steps, problem)
     position = state[:3]
     # A ball that never reaches the line (within the search's t_max) has no crossing point:
     # its end point's x, z and shortfall y < 0 stand in.
@@ -339,7 +369,7 @@ def _constraints(p, problem: _Problem) -> _Terms:
     wall = gap - problem.wall_m if problem.scenario.wall is not None else jnp.zeros_like(gap)
     values = jnp.stack([position[0] - problem.target[0], position[2] - problem.target[1], short,
                         wall, entry_value])
-    return _Terms(values, state, crossed, gap, entry)
+    return values, _Terms(values, state, crossed, gap, entry)
 
 
 NUM_EQUALITIES = 3
@@ -349,23 +379,36 @@ def _effort(p):
     return (p[0] / SPEED_SCALE_MPS) ** 2 + (p[3] ** 2 + p[4] ** 2) / SPIN_SCALE_RADPS**2
 
 
-def _smooth_p_goal(p, problem: _Problem):
-    """P(goal) under noise, smoothed: logistic of the entry margin, common random numbers."""
+def _smooth_score(steps: Steps, problem: _Problem):
+    """Smoothed chance that one noisy kick scores: logistic of its entry margin (and gap)."""
+    state, rate, crossed, gap = _crossing(steps, problem)
+    inside = _smooth_entry_margin(state[:3], state[3:6], problem.scenario, rate[3:6])
+    score = jax.nn.sigmoid(inside / SMOOTH_MARGIN_M)
+    if problem.scenario.wall is not None:
+        score = score * jax.nn.sigmoid(gap / SMOOTH_MARGIN_M)
+    return jnp.where(crossed, score, 0.0), None
+
+
+def _preference(u, problem: _Problem, robust: bool):
+    """The preference at ``u`` and its gradient in ``u``."""
+    def effort(v):
+        return _effort(_params(v, problem.free, problem.fixed, problem.bounds))
+
+    pref, grad = jax.value_and_grad(effort)(u)
+    if not robust:
+        return pref, grad
+
+    # P(goal) under noise, smoothed, with common random numbers: each noisy kick's flight
+    # carries its own derivatives.
     def one(e):
-        state, rate, crossed, gap = _crossing(p + problem.sigma * e, problem)
-        inside = _smooth_entry_margin(state[:3], state[3:6], problem.scenario, rate[3:6])
-        score = jax.nn.sigmoid(inside / SMOOTH_MARGIN_M)
-        if problem.scenario.wall is not None:
-            score = score * jax.nn.sigmoid(gap / SMOOTH_MARGIN_M)
-        return jnp.where(crossed, score, 0.0)
+        score, d_score, _ = _with_jacobian(lambda st: _smooth_score(st, problem),
+                                           _flight(u, problem, problem.sigma * e))
+        return score, d_score
 
-    return jnp.mean(jax.vmap(one)(problem.eps))
-
-
-def _preference(p, problem: _Problem, robust: bool):
-    if robust:
-        return -jnp.log(_smooth_p_goal(p, problem) + 1e-6) + 1e-3 * _effort(p)
-    return _effort(p)
+    scores, d_scores = jax.vmap(one)(problem.eps)
+    p_goal, d_p_goal = jnp.mean(scores), jnp.mean(d_scores, axis=0)
+    smoothed = p_goal + 1e-6
+    return -jnp.log(smoothed) + 1e-3 * pref, -d_p_goal / smoothed + 1e-3 * grad
 
 
 class _Carry(NamedTuple):
@@ -393,16 +436,9 @@ def _violation(values):
 
 def _linearise(u, problem: _Problem, robust: bool):
     mask = problem.free.astype(u.dtype)
-
-    def terms_of(v):
-        terms = _constraints(_params(v, problem.free, problem.fixed, problem.bounds), problem)
-        return terms.values, terms
-
-    jac, terms = jax.jacfwd(terms_of, has_aux=True)(u)
-    # Forward mode: the shooting integrator is a while loop.
-    grad, pref = jax.jacfwd(
-        lambda v: (_preference(_params(v, problem.free, problem.fixed, problem.bounds), problem,
-                               robust),) * 2, has_aux=True)(u)
+    _, jac, terms = _with_jacobian(lambda steps: _constraints(steps, problem),
+                                   _flight(u, problem))
+    pref, grad = _preference(u, problem, robust)
     return terms, pref, jac * mask[None, :], grad * mask
 
 
@@ -674,6 +710,37 @@ def solve(
     Returns:
         A :class:`SolveResult`; verify it with :func:`kickopt.simulate` before trusting it.
     """
+    return _search(*_search_inputs(
+        scenario, target_xz_m, model, integrator, free=free, fixed=fixed, bounds=bounds,
+        prefer=prefer, noise=noise, clearance_m=clearance_m, entry_clearance_m=entry_clearance_m,
+        num_starts=num_starts, num_noise_samples=num_noise_samples, seed=seed))
+
+
+def prefetch_solve(scenario: Scenario, target_xz_m, model: AbstractModel | None = None,
+                   integrator: AbstractIntegrator | None = None, **kwargs) -> None:
+    """Trace :func:`solve`'s program now and compile it in the background (CLI start-up;
+    see :func:`kickopt._programs.prefetch`). Arguments as for :func:`solve`."""
+    _programs.prefetch("search", _search_unjitted,
+                       *_search_inputs(scenario, target_xz_m, model, integrator, **kwargs))
+
+
+def _search_inputs(
+    scenario: Scenario,
+    target_xz_m,
+    model: AbstractModel | None = None,
+    integrator: AbstractIntegrator | None = None,
+    *,
+    free: tuple[str, ...] = ("speed", "elevation", "azimuth", "sidespin"),
+    fixed: Kick | None = None,
+    bounds: Bounds | None = None,
+    prefer: str = "effort",
+    noise: Noise | None = None,
+    clearance_m: float = 0.05,
+    entry_clearance_m: float | None = 0.0,
+    num_starts: int = 8,
+    num_noise_samples: int = 32,
+    seed: int = 0,
+) -> tuple[Array, _Problem, bool]:
     unknown = set(free) - set(PARAMETERS)
     if unknown or not free:
         raise ValueError(f"free parameters {sorted(unknown) or '(none)'}: choose from "
@@ -713,7 +780,7 @@ def solve(
         step_s=SEARCH_STEP_S,
         max_steps=math.ceil(integrator.t_max_s / SEARCH_STEP_S - 1e-9),
     )
-    return _search(starts, problem, robust)
+    return starts, problem, robust
 
 
 def verify(kick: Kick, scenario: Scenario, model: AbstractModel,

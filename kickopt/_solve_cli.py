@@ -120,6 +120,7 @@ def run_solve(args: argparse.Namespace) -> int:
         Noise,
         default_bounds,
         p_goal,
+        prefetch_solve,
         prefetch_verify,
         solve,
         tolerances,
@@ -127,8 +128,6 @@ def run_solve(args: argparse.Namespace) -> int:
     )
     from ._targets import resolve_target
 
-    # The check of the answer compiles while the solver is traced (cold start).
-    prefetch_verify(scenario, model, integrator, args.plot is not None)
     target = resolve_target(args.target, scenario, args.clearance, args.side)
     n = args.noise
     noise = Noise(n.get("speed", 1.0), math.radians(n.get("elevation", 1.0)),
@@ -146,9 +145,13 @@ def run_solve(args: argparse.Namespace) -> int:
     clean_target = target_margin > entry_req + 1e-9
     kw = dict(free=free, fixed=fixed, bounds=bounds, prefer=args.prefer, noise=noise,
               clearance_m=wall_clearance, num_starts=args.starts, seed=args.seed)
+    entry_kw = dict(entry_clearance_m=entry_req if clean_target else None)
+    # Cold start: the solver's program is traced and starts compiling, then the check of its
+    # answer is traced while the solver compiles, and compiles beside it.
+    prefetch_solve(scenario, (target.x_m, target.z_m), model, integrator, **entry_kw, **kw)
+    prefetch_verify(scenario, model, integrator, args.plot is not None)
     start = time.perf_counter()
-    result = solve(scenario, (target.x_m, target.z_m), model, integrator,
-                   entry_clearance_m=entry_req if clean_target else None, **kw)
+    result = solve(scenario, (target.x_m, target.z_m), model, integrator, **entry_kw, **kw)
     kick = result.kick
     # Never trust the search: the answer is what `simulate` says about the returned kick.
     flight, entry = verify(kick, scenario, model, integrator, args.plot is not None)

@@ -68,6 +68,39 @@ def test_search_traces_once(monkeypatch, penalty_vacuum):
     assert eqx.debug.get_num_traces(counted) == 1
 
 
+@pytest.mark.parametrize("prefer", ["effort", "robust"])
+def test_search_jacobians_match_finite_differences(prefer):
+    # The search's derivatives ride through the shooting loop as tangent columns (the
+    # variational equations of RK4); central differences of the same discrete flight check
+    # them, over the wall and goal planes, the entry geometry and the robust objective.
+    scenario = k.free_kick()
+    _, problem, robust = _solve._search_inputs(scenario, (-3.0, 2.0), prefer=prefer,
+                                               free=_solve.PARAMETERS, num_noise_samples=4)
+
+    @eqx.filter_jit
+    def linearise(u, problem):
+        return _solve._linearise(u, problem, robust)
+
+    @eqx.filter_jit
+    def values(u, problem):
+        return (_solve._constraints(_solve._flight(u, problem).column(0), problem)[0],
+                _solve._preference(u, problem, robust)[0])
+
+    p = jnp.asarray([28.0, math.radians(16.0), math.radians(-4.0), 2 * math.pi * 4.0,
+                     2 * math.pi * 1.5])
+    u = _solve._unbounded(p, problem.bounds)
+    terms, pref, jac, grad = linearise(u, problem)
+    assert bool(terms.crossed)
+    step = 1e-6
+    for i in range(5):
+        du = jnp.zeros(5).at[i].set(step)
+        (c_hi, f_hi), (c_lo, f_lo) = values(u + du, problem), values(u - du, problem)
+        np.testing.assert_allclose(np.asarray(jac[:, i]), np.asarray(c_hi - c_lo) / (2 * step),
+                                   rtol=1e-5, atol=1e-6 * float(jnp.max(jnp.abs(jac))))
+        assert abs(float(grad[i]) - float(f_hi - f_lo) / (2 * step)) <= 1e-5 * (
+            1.0 + float(jnp.max(jnp.abs(grad))))
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_random_round_trips(seed):
     """Random reachable targets from several spots, aero: solve then simulate within 1 mm."""
