@@ -2,14 +2,15 @@
 
 The search is one ``jit``: each free parameter is mapped to an unbounded variable by a
 logistic (``p = lo + (hi - lo) sigmoid(u)``), so the bounds always hold, and several starts
-run at once under ``vmap``, each a ``lax.while_loop`` on RK4 at 50 ms steps (within a
-micrometre of the default 10 ms steps at the goal line). Far from the target the steps are
+run in one ``lax.while_loop`` of vmapped steps on a shooting RK4 at 100 ms steps (within
+0.05 mm of 2 ms steps at the goal line). Far from the target the steps are
 Gauss-Newton (minimum-norm, Levenberg-Marquardt damped) on the miss; near it they are
 sequential quadratic programming: the preference (least effort: speed^2 + spin^2, or the
 highest smoothed P(goal) under execution noise) is minimised subject to hitting the target,
 with a BFGS model of the Lagrangian's curvature, the wall and clean-entry clearances as
 inequality constraints in an active set, and exact forward-mode Jacobians of the crossing
-through the integrator. The best start is the preferred one among those that converged.
+through the integrator (tangent columns carried through its loop). The best start is the
+preferred one among those that converged.
 
 Why not optax: the problem is a root of two equations in four unknowns plus a preference on
 the solution set and clearance inequalities, not an unconstrained minimisation. optax's
@@ -52,9 +53,9 @@ from ._shooting import Steps, crossings_on_steps, integrate_to_plane
 PARAMETERS = ("speed", "elevation", "azimuth", "sidespin", "topspin")
 PREFERENCES = ("effort", "robust")
 
-# The flight's time scales (drag ~2.5 s, spin decay 8 s) are long: RK4 at 50 ms steps is
-# within a micrometre of 10 ms steps at the goal line (tests/test_solve.py measures the round
-# trip), for 5x fewer sequential steps, which is what a CPU scan costs.
+# The flight's time scales (drag ~2.5 s, spin decay 8 s) are long: RK4 at 100 ms steps is
+# within 0.05 mm of 2 ms steps at the goal line (15 random corners; tests/test_solve.py
+# measures the round trip), for 10x fewer sequential steps, which is what a CPU loop costs.
 SEARCH_STEP_S = 0.1
 # Scales that make the preference dimensionless.
 SPEED_SCALE_MPS = 20.0
