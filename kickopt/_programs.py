@@ -16,6 +16,8 @@ CLI, next to the compilation cache; library calls and tests run the functions di
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import contextvars
 import functools
 import hashlib
 import os
@@ -32,6 +34,7 @@ _loaded: dict[str, tuple] = {}
 _pending: dict[str, concurrent.futures.Future] = {}
 _jitted: dict[Callable, Callable] = {}
 _executor: concurrent.futures.ThreadPoolExecutor | None = None
+_prefetching = contextvars.ContextVar("kickopt_prefetching", default=False)
 
 
 def enable(directory: Path | None) -> None:
@@ -41,6 +44,11 @@ def enable(directory: Path | None) -> None:
     _directory = directory
     _loaded.clear()
     _pending.clear()
+
+
+def enabled() -> bool:
+    """Whether programs are kept on disk (and :func:`prefetch` does anything)."""
+    return _directory is not None
 
 
 def wait() -> None:
@@ -90,6 +98,8 @@ def call(name: str, fn: Callable, *args):
     Returns:
         What ``fn`` returns.
     """
+    if _prefetching.get():
+        return prefetch(name, fn, *args)
     if _directory is None:
         return _jit(fn)(*args)
     key, leaves, static, treedef = _key(name, args)
@@ -106,6 +116,18 @@ def call(name: str, fn: Callable, *args):
         except (TypeError, ValueError):  # argument types differ from the prefetch's
             pass
     return jax.tree.unflatten(out_tree, exported.call(*leaves))
+
+
+@contextlib.contextmanager
+def prefetching():
+    """Within this context :func:`call` prefetches (see :func:`prefetch`) and returns ``None``:
+    running a function inside it readies the programs it would run, with no second copy of
+    the code that builds their arguments."""
+    token = _prefetching.set(True)
+    try:
+        yield
+    finally:
+        _prefetching.reset(token)
 
 
 def prefetch(name: str, fn: Callable, *args) -> None:

@@ -173,26 +173,3 @@ def crossings_on_steps(steps: Steps, planes: Float[Array, "P 4"], step_s: float)
         end_state=y_end,
     )
 
-
-def shoot(
-    model: AbstractModel,
-    y0: Float[Array, " 9"],
-    planes: Float[Array, "P 4"],
-    step_s: float,
-    max_steps: int,
-) -> Crossings:
-    """RK4 from ``y0`` until the first plane (the goal plane) is crossed.
-
-    Arguments:
-        model: the ball-flight model.
-        y0: launch state.
-        planes: rows ``(nx, ny, nz, c)``; a plane is crossed where ``n · p - c`` rises
-            through zero. The first row ends the integration.
-        step_s: RK4 step, s.
-        max_steps: most steps (``t_max / step``).
-
-    Returns:
-        The :class:`Crossings`; crossings located on each step's cubic Hermite interpolant.
-    """
-    steps = integrate_to_plane(model, y0[:, None], planes, step_s, max_steps)
-    return crossings_on_steps(steps.column(0), planes, step_s)

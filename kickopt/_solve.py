@@ -711,37 +711,6 @@ def solve(
     Returns:
         A :class:`SolveResult`; verify it with :func:`kickopt.simulate` before trusting it.
     """
-    return _search(*_search_inputs(
-        scenario, target_xz_m, model, integrator, free=free, fixed=fixed, bounds=bounds,
-        prefer=prefer, noise=noise, clearance_m=clearance_m, entry_clearance_m=entry_clearance_m,
-        num_starts=num_starts, num_noise_samples=num_noise_samples, seed=seed))
-
-
-def prefetch_solve(scenario: Scenario, target_xz_m, model: AbstractModel | None = None,
-                   integrator: AbstractIntegrator | None = None, **kwargs) -> None:
-    """Trace :func:`solve`'s program now and compile it in the background (CLI start-up;
-    see :func:`kickopt._programs.prefetch`). Arguments as for :func:`solve`."""
-    _programs.prefetch("search", _search_unjitted,
-                       *_search_inputs(scenario, target_xz_m, model, integrator, **kwargs))
-
-
-def _search_inputs(
-    scenario: Scenario,
-    target_xz_m,
-    model: AbstractModel | None = None,
-    integrator: AbstractIntegrator | None = None,
-    *,
-    free: tuple[str, ...] = ("speed", "elevation", "azimuth", "sidespin"),
-    fixed: Kick | None = None,
-    bounds: Bounds | None = None,
-    prefer: str = "effort",
-    noise: Noise | None = None,
-    clearance_m: float = 0.05,
-    entry_clearance_m: float | None = 0.0,
-    num_starts: int = 8,
-    num_noise_samples: int = 32,
-    seed: int = 0,
-) -> tuple[Array, _Problem, bool]:
     unknown = set(free) - set(PARAMETERS)
     if unknown or not free:
         raise ValueError(f"free parameters {sorted(unknown) or '(none)'}: choose from "
@@ -781,7 +750,15 @@ def _search_inputs(
         step_s=SEARCH_STEP_S,
         max_steps=math.ceil(integrator.t_max_s / SEARCH_STEP_S - 1e-9),
     )
-    return starts, problem, robust
+    return _search(starts, problem, robust)
+
+
+def prefetch_solve(*args, **kwargs) -> None:
+    """Trace :func:`solve`'s program now and compile it in the background (CLI start-up;
+    see :func:`kickopt._programs.prefetch`). Arguments as for :func:`solve`."""
+    if _programs.enabled():
+        with _programs.prefetching():
+            solve(*args, **kwargs)
 
 
 def verify(kick: Kick, scenario: Scenario, model: AbstractModel,
@@ -805,8 +782,9 @@ def prefetch_verify(scenario: Scenario, model: AbstractModel, integrator: Abstra
                     save_samples: bool = False) -> None:
     """Compile :func:`verify`'s program in the background (CLI start-up; see
     :func:`kickopt._programs.prefetch`)."""
-    kick = Kick(*(as_array(0.0, float) for _ in range(6)))
-    _programs.prefetch("verify", _verify, kick, scenario, model, integrator, save_samples)
+    if _programs.enabled():
+        with _programs.prefetching():
+            verify(Kick(*(0.0,) * 6), scenario, model, integrator, save_samples)
 
 
 def _verify(kick, scenario, model, integrator, save_samples):

@@ -148,9 +148,9 @@ def run_solve(args: argparse.Namespace) -> int:
     entry_kw = dict(entry_clearance_m=entry_req if clean_target else None)
     # Cold start: the solver's program is traced and starts compiling, then the check of its
     # answer is traced while the solver compiles, and compiles beside it.
+    start = time.perf_counter()
     prefetch_solve(scenario, (target.x_m, target.z_m), model, integrator, **entry_kw, **kw)
     prefetch_verify(scenario, model, integrator, args.plot is not None)
-    start = time.perf_counter()
     result = solve(scenario, (target.x_m, target.z_m), model, integrator, **entry_kw, **kw)
     kick = result.kick
     # Never trust the search: the answer is what `simulate` says about the returned kick.

@@ -83,6 +83,18 @@ def test_prefetch_compiles_in_the_background_and_the_call_uses_it(cache, monkeyp
     assert len(list((cache / "exported").glob("crossing-*.bin"))) == 1
 
 
+def test_calls_inside_prefetching_only_prefetch(cache):
+    kick = k.Kick.from_cli_units(23.0, 11.0, 1.0, 2.0)
+    scenario, model = k.penalty(), k.Aero.for_ball(k.FOOTBALL.ball)
+    with _programs.prefetching():
+        assert _programs.call("crossing", _crossing, kick, scenario, model, k.RK4()) is None
+    assert len(_programs._pending) == 1
+    out = _programs.call("crossing", _crossing, kick, scenario, model, k.RK4())
+    expected = np.asarray(k.simulate(kick, scenario, model).crossing_position_m)
+    np.testing.assert_allclose(np.asarray(out), expected, rtol=0, atol=1e-12)
+    assert not _programs._pending
+
+
 def test_prefetch_is_a_no_op_without_the_cache():
     kick = k.Kick.from_cli_units(24.0, 9.0, 2.0, 4.0)
     _programs.prefetch("crossing", _crossing, kick, k.penalty(),

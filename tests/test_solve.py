@@ -69,13 +69,15 @@ def test_search_traces_once(monkeypatch, penalty_vacuum):
 
 
 @pytest.mark.parametrize("prefer", ["effort", "robust"])
-def test_search_jacobians_match_finite_differences(prefer):
+def test_search_jacobians_match_finite_differences(prefer, monkeypatch):
     # The search's derivatives ride through the shooting loop as tangent columns (the
     # variational equations of RK4); central differences of the same discrete flight check
     # them, over the wall and goal planes, the entry geometry and the robust objective.
-    scenario = k.free_kick()
-    _, problem, robust = _solve._search_inputs(scenario, (-3.0, 2.0), prefer=prefer,
-                                               free=_solve.PARAMETERS, num_noise_samples=4)
+    captured = []
+    monkeypatch.setattr(_solve, "_search", lambda *inputs: captured.append(inputs))
+    k.solve(k.free_kick(), (-3.0, 2.0), prefer=prefer, free=_solve.PARAMETERS,
+            num_noise_samples=4)
+    (_, problem, robust), = captured
 
     @eqx.filter_jit
     def linearise(u, problem):
@@ -197,6 +199,8 @@ def test_cli_never_reports_a_goal_it_did_not_simulate(monkeypatch, capsys):
 
     def lying(*args, **kwargs):
         res = real(*args, **kwargs)
+        if res is None:  # the CLI's prefetch: nothing ran, nothing to lie about
+            return res
         # The search claims success for a kick that misses by a metre.
         wrong = res.kick._replace(azimuth_rad=res.kick.azimuth_rad + 0.1)
         return res._replace(kick=wrong, miss_m=jnp.asarray(0.0))
