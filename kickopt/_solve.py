@@ -606,7 +606,7 @@ def _search_all(u0, problem: _Problem, robust: bool) -> _Carry:
 
     The same as ``vmap`` of one start's loop, but the step is batched once as it is traced,
     where batching the loop would re-trace its whole body (twice, to find which carries are
-    batched): the search's trace takes half the time.
+    batched): the search's trace took 1.5-1.8 times as long that way.
     """
     continues = jax.vmap(_search_continues)
     step = jax.vmap(lambda c: _search_step(c, problem, robust))
