@@ -7,7 +7,9 @@ program is also exported (``jax.export``) the first time it runs: a later proces
 deserialises the StableHLO and calls it, and the compiled executable then comes from the
 persistent cache. The key covers everything the trace depends on: the function, the static
 part of its arguments (pytree structure and static fields), the shapes and dtypes of the
-arrays, the source of the package and the versions of jax and jaxlib.
+arrays, the source of the package and the versions of jax and jaxlib. On a cold start
+:func:`prefetch` (or :func:`call` inside :func:`prefetching`) traces a program and leaves
+XLA to compile it in a worker thread while the caller traces the next one.
 
 Process-wide and off by default: :func:`kickopt._config.configure_jax` turns it on for the
 CLI, next to the compilation cache; library calls and tests run the functions directly.
