@@ -108,7 +108,7 @@ def call(name: str, fn: Callable, *args):
     if key not in _loaded:
         future = _pending.pop(key, None)
         _loaded[key] = (future.result() if future is not None
-                        else _prepare(name, key, fn, static, treedef, leaves))
+                        else (*_prepare(name, key, fn, static, treedef, leaves), None))
     exported, out_tree, compiled = _loaded[key]
     if exported is None:  # not exportable (e.g. a host callback): plain jit
         return _jit(fn)(*args)
@@ -150,7 +150,7 @@ def prefetch(name: str, fn: Callable, *args) -> None:
     key, leaves, static, treedef = _key(name, args)
     if key in _loaded or key in _pending:
         return
-    exported, out_tree, _ = _prepare(name, key, fn, static, treedef, leaves)
+    exported, out_tree = _prepare(name, key, fn, static, treedef, leaves)
     if exported is None:
         _loaded[key] = (None, None, None)
         return
@@ -178,7 +178,7 @@ def _prepare(name, key, fn, static, treedef, leaves):
         exported, out_tree = jax.export.deserialize(blob["program"]), blob["out_tree"]
     except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
         exported, out_tree = _export(path, fn, static, treedef, leaves)
-    return exported, out_tree, None
+    return exported, out_tree
 
 
 def _jit(fn):
