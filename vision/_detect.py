@@ -177,11 +177,19 @@ class BallDetector:
         if self._sat8 is None:
             self._sat8 = np.zeros_like(self._bg8[1])
         self._sat8[h0:h1] = np.clip(np.abs(u) + np.abs(v), 0, 255).astype(np.uint8)
-        size = (self.camera.width // s, self.camera.height // s)
-        # The search images are small: rebuilt whole.
-        self._small8 = [cv2.resize(self._bg8[0], size, interpolation=cv2.INTER_AREA),
-                        cv2.resize(self._bg8[1], size, interpolation=cv2.INTER_AREA),
-                        cv2.resize(self._bg8[2], size, interpolation=cv2.INTER_AREA)]
+        width, height = self.camera.width // s, self.camera.height // s
+        if self._small8 is None:
+            self._small8 = [np.zeros((height, width), np.uint8) for _ in range(3)]
+        # The band's rows of the search images (whole blocks of s rows).
+        r0, r1 = row0 // s, min(-(-row1 // s), height)
+        if r1 <= r0:
+            return
+        full = (slice(r0 * s, r1 * s), slice(0, width * s))
+        half = (slice(r0 * s // 2, r1 * s // 2), slice(0, width * s // 2))
+        for k, (plane, sl) in enumerate(((self._bg8[0], full), (self._bg8[1], half),
+                                         (self._bg8[2], half))):
+            self._small8[k][r0:r1] = cv2.resize(plane[sl], (width, r1 - r0),
+                                                interpolation=cv2.INTER_AREA)
 
     def update_background(self, frame: Frame, freeze: list[tuple[float, float, float]],
                           alpha: float, bands: int = 4) -> None:
@@ -212,8 +220,8 @@ class BallDetector:
         n = len(pts)
         if n < 12:
             return None
-        k = 2
-        tangent = np.roll(pts, -k, axis=0) - np.roll(pts, k, axis=0)
+        k = 1
+        tangent = np.concatenate([pts[k:], pts[:k]]) - np.concatenate([pts[-k:], pts[:-k]])
         normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
         # OpenCV's outer contours run one way round: point the normals outward.
@@ -285,7 +293,7 @@ class BallDetector:
     # --------------------------------------------------------------------------- measure
 
     def measure(self, frame: Frame, u0: float, v0: float, reach_px: float,
-                expected_radius_px: float | None) -> Blob | None:
+                expected_radius_px: float | None, precise: bool = True) -> Blob | None:
         """Measure the blob nearest ``(u0, v0)`` within ``reach_px`` at full resolution.
 
         Arguments:
@@ -294,6 +302,8 @@ class BallDetector:
             reach_px: half the side of the window searched, px.
             expected_radius_px: the radius the calibration and the track predict (None:
                 unknown), px.
+            precise: refine the centre where the ball's edge is hidden or shaded (the part of
+                the work that costs most; the tracker asks for it near the goal).
 
         Returns:
             The :class:`Blob`, or None when nothing plausible is there.
@@ -331,7 +341,7 @@ class BallDetector:
             ratio = (yv + 1.0) / (bv_ + 1.0)
             shadow = (ratio > 0.2) & (chroma[rows, cols] < 6.0 + 1.1 * (1.0 - ratio) *
                                       sat[rows, cols])
-            if expected_radius_px is not None and SELF_SHADOW:
+            if expected_radius_px is not None and SELF_SHADOW and precise:
                 # A shaded ball's dark side looks like a shadow on the grass; within the disc
                 # the lit part places (of the radius the calibration predicts) it is ball.
                 lit = score.copy()
@@ -444,15 +454,18 @@ class BallDetector:
         if clipped:
             sigma *= 6.0
         cx, cy = mu_x, mu_y
-        if EDGES and expected_radius_px is not None and len(pts) >= 12:
+        if EDGES and precise and expected_radius_px is not None and len(pts) >= 12:
             # Where the ball meets a background of its own colour (the white line, a post,
             # its own shaded side against dark grass) the outline is not its edge: fit the
             # disc of the predicted radius to the outline where the edge is visible.
-            reliable = self._visible_edges(frame, contour, gx0, gy0, x0, y0, t_y, t_c)
+            # At most 64 outline points: enough for a disc, and cheap.
+            stride = max(1, len(pts) // 64)
+            outline = contour[::stride]
+            reliable = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c)
             if reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
-                fit = enclosing_fit(pts[reliable], (mu_x, mu_y), angle, length,
+                fit = enclosing_fit(pts[::stride][reliable], (mu_x, mu_y), angle, length,
                                     expected_radius_px, 0.04 * expected_radius_px + 0.3,
-                                    robust="tukey")
+                                    robust="tukey", iterations=4)
                 if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
                     shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
                     cx, cy, length = fit[0], fit[1], fit[2]
@@ -492,7 +505,8 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
         return None
     c, mx, my = best
     pts = c.reshape(-1, 2).astype(np.float64)
-    fit = enclosing_fit(pts, (mx, my), 0.0, 0.0, radius, 0.03 * radius + 0.2)
+    pts = pts[:: max(1, len(pts) // 48)]
+    fit = enclosing_fit(pts, (mx, my), 0.0, 0.0, radius, 0.03 * radius + 0.2, iterations=4)
     return None if fit is None else (fit[0], fit[1])
 
 

@@ -72,6 +72,7 @@ class Judge:
         self._init_frames: list[list[Frame]] = [[] for _ in self.cameras]
         self._update_every = max(1, int(round(fps / 30.0)))
         self._alpha = min(0.05, 1.5 / (2.0 * fps / self._update_every))
+        self._warm_instants = int(0.3 * fps)
         self.instants = 0
         self.frames_seen = 0
         self.states: dict[int, _TrackState] = {}
@@ -141,7 +142,12 @@ class Judge:
         self.tracker.finished = [t for t in self.tracker.finished
                                  if self.states.get(t.id) is None or
                                  self.states[t.id].final is None]
-        if self.instants % self._update_every == 0:
+        if self.instants <= self._warm_instants:
+            # The first half second: a ball in view from the first frame leaves a ghost in
+            # the median background; a fast blend (the tracked candidates frozen) clears it.
+            if self.instants % 2 == 0:
+                self._update_backgrounds(usable, alpha=0.25, bands=2)
+        elif self.instants % self._update_every == 0:
             self._update_backgrounds(usable)
         self.decisions.extend(out)
         return out
@@ -340,7 +346,8 @@ class Judge:
 
     # ------------------------------------------------------------------------ background
 
-    def _update_backgrounds(self, frames: list[Frame | None]) -> None:
+    def _update_backgrounds(self, frames: list[Frame | None], alpha: float | None = None,
+                            bands: int = 4) -> None:
         ball = self.tracker.ball
         for k, frame in enumerate(frames):
             if frame is None:
@@ -352,7 +359,8 @@ class Judge:
                     blob = obs.blobs.get(k)
                     if blob is not None:
                         freeze.append((blob.u, blob.v, 1.5 * blob.radius_px + blob.length_px))
-            self.detectors[k].update_background(frame, freeze, self._alpha)
+            self.detectors[k].update_background(frame, freeze,
+                                                self._alpha if alpha is None else alpha, bands)
 
     # --------------------------------------------------------------------------- output
 

@@ -42,6 +42,8 @@ ACCEL_PRIOR_MPS2 = 8.0
 BREAK_CHI2 = 25.0  # a 5-sigma innovation
 BREAK_MIN_M = 0.01
 HISTORY = 100
+# Closer to the goal box than this, m, the ball is measured with every refinement.
+NEAR_GOAL_M = 2.0
 
 
 @dataclass
@@ -355,6 +357,8 @@ class Tracker:
         blobs: dict[int, Blob] = {}
         times: dict[int, float] = {}
         spread = math.sqrt(max(np.trace(cov_pred), 0.0))
+        # Near the goal every measurement is refined; far from it a coarse one follows the ball.
+        near = float(self.goal.box_depth_m(p_pred)) > -NEAR_GOAL_M
         for k, frame in enumerate(frames):
             if frame is None:
                 continue
@@ -369,10 +373,10 @@ class Tracker:
             speed = float(np.linalg.norm(kin.velocity_mps))
             blur = speed / cam.fps * cam.focal_px / max(depth_m(cam, p_k)[0], 0.1)
             uncertainty = 3.0 * spread * cam.focal_px / max(depth_m(cam, p_k)[0], 0.1)
-            reach = 2.0 * rad + 0.6 * blur + uncertainty + 4.0 + 4.0 * track.misses * rad
+            reach = 1.3 * rad + 0.6 * blur + uncertainty + 3.0 + 3.0 * track.misses * rad
             if not (-reach < uv[0] < cam.width + reach and -reach < uv[1] < cam.height + reach):
                 continue
-            blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad)
+            blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad, precise=near)
             if blob is None:
                 continue
             ratio = blob.radius_px / rad
@@ -589,6 +593,15 @@ class Tracker:
                         out.append((point, blobs, {a: frames[a].t_s, b: frames[b].t_s}))
         if rejected_by_rays and not out:
             self.ray_rejects += 1
+        if not out:
+            # No pair agrees (a camera sees only part of a low-contrast ball, or none of it):
+            # each camera's plausible blobs on their own, the depth from their size.
+            for k in cams_with:
+                for blob in per_camera[k]:
+                    point = point_from_size(self.cameras[k], k, blob, self.goal.ball_radius_m,
+                                            t)
+                    if self._plausible(point) and self._size_ok({k: blob}, point):
+                        out.append((point, {k: blob}, {k: frames[k].t_s}))
         return out
 
     def _size_ok(self, blobs, point) -> bool:
@@ -619,11 +632,12 @@ class Tracker:
         r = self.goal.ball_radius_m
         if kin.on_ground:
             return span >= 0.1 and speed > 0.3
-        if span < 0.12 or np.min(p[:, 2]) < r + 0.05:
+        # Flying freely (off the ground): the vertical acceleration is gravity's (drag adds
+        # a little), over at least a tenth of a second.
+        flying = [q for q in pts[-40:] if q.position_m[2] > r + 0.05]
+        if len(flying) < 5 or flying[-1].t_s - flying[0].t_s < 0.1:
             return False
-        # Falling freely: the vertical acceleration is gravity's (drag adds a little).
-        free = kinematic_fit_free(pts[-40:])
-        az, sigma_az = free
+        az, sigma_az = kinematic_fit_free(flying)
         return abs(az + GRAVITY_MPS2) < max(3.5, 3.0 * sigma_az) and sigma_az < 3.0
 
 
