@@ -218,3 +218,20 @@ def test_cameras_out_of_sync(clips, capsys, tmp_path):
     assert code in (4, 5)
     assert "out of sync" in one_error(err) or "no moving ball" in one_error(err)
     assert not any(json.loads(x)["event"] == "goal" for x in out.splitlines())
+
+
+def test_realtime_rehearsal_reports_wall_latency(clips, capsys):
+    # Paced at the cameras' rate: the goal's wall-clock latency from the first frame after
+    # the crossing is measured (a live session's figure), and stays within FIFA's second.
+    code, out, err = judge(capsys, clips["goal"], "--json", "--realtime")
+    assert code == 0, err
+    goal = next(e for e in lines(out) if e["event"] == "goal")
+    assert 0.0 <= goal["wall_latency_s"] < 1.0
+
+
+def test_live_camera_that_is_not_there(clips, capsys):
+    code = main(["judge", "--calibration", str(clips["goal"] / "calib.json"), "--camera", "97"])
+    err = capsys.readouterr().err
+    assert code == 2 and "camera 97" in one_error(err)
+    code = main(["judge", "--calibration", str(clips["goal"] / "calib.json")])
+    assert code == 2 and "--video" in one_error(capsys.readouterr().err)

@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from kickopt._models import Aero
-from kickopt._presets import get_preset
+from kickopt._presets import GRAVITY_MPS2, get_preset
 
 from ._calibration import Camera
 from ._fit import (
+    SPIN_PRIOR_RADPS,
     CameraStack,
     FitResult,
     TrackFitter,
@@ -29,7 +30,7 @@ from ._fit import (
     pad_observations,
 )
 from ._goal import GoalFrame
-from ._track import Track, kinematic_fit
+from ._track import Track, kinematic_fit, kinematic_fit_free
 
 # What the fit's covariance does not contain: calibration and detector biases, m.
 SYSTEMATIC_SIGMA_M = 0.002
@@ -136,8 +137,6 @@ class SegmentFitter:
         window = [o for o in obs if o.t_s >= t_last - self.window_s]
         if len(window) < 3:
             return None
-        kin = kinematic_fit([o.point for o in window], self.goal.ball_radius_m,
-                            t_ref=window[0].t_s)
         heights = np.array([o.point.position_m[2] for o in window])
         # A ball clearly in the air is fitted in the air; one near the ground both ways, and
         # the model that explains it better (chi-square plus twice its unknowns) is kept.
@@ -154,17 +153,30 @@ class SegmentFitter:
                 uv.append((b.u, b.v))
                 sig.append(max(b.sigma_px, 0.25))
                 rad.append(b.radius_px)
-                # A weak prior on depth only: shading and compression bias the blob radius
-                # by 5-20 %; gravity (in the air) or the ground (rolling) fix the scale.
-                sig_rad.append(0.12 * b.radius_px + 0.5 if use_size else math.inf)
+                # The blob radius gives the depth, loosely: shading and compression bias it by
+                # up to 15 % (measured on rendered clips); gravity (in the air) and the ground
+                # (rolling) add to it.
+                sig_rad.append(0.15 * b.radius_px + 0.5 if use_size else math.inf)
+        # One camera: the depth comes from the ball's size and from gravity's curvature, which
+        # a vertical Magnus force can mimic: the spin is held closer to zero than with two.
         data = pad_observations(np.array(cams), np.array(ts), np.array(uv), np.array(sig),
-                                np.array(rad), np.array(sig_rad), self.max_obs)
-        # The kinematic fit's state is at the window's first instant, near t_ref.
-        p0 = kin.predict(t_ref)[0]
-        v0 = kin.velocity_mps + kin.acceleration_mps2 * (t_ref - kin.t_s)
+                                np.array(rad), np.array(sig_rad), self.max_obs,
+                                spin_prior_radps=15.0 if use_size else SPIN_PRIOR_RADPS)
+        starts = {}
+        for rolling in models:
+            points = [o.point for o in window]
+            if use_size:
+                points = self._lone_camera_depths(points, self.cameras[next(iter(cams_seen))],
+                                                  rolling)
+            k_start = kinematic_fit(points, self.goal.ball_radius_m, t_ref=window[0].t_s)
+            # The kinematic fit's state is at the window's first instant, near t_ref.
+            starts[rolling] = (k_start.predict(t_ref)[0],
+                               k_start.velocity_mps + k_start.acceleration_mps2
+                               * (t_ref - k_start.t_s))
         best = None
         for rolling in models:
             fitter = self.ground if rolling else self.air
+            p0, v0 = starts[rolling]
             theta0 = initial_theta(rolling, p0, v0)
             r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, data))
             score = float(r.chi2) + 2.0 * (5 if rolling else 9)
@@ -175,6 +187,38 @@ class SegmentFitter:
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
         return assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
                       t_last - t_ref, np.array(sig))
+
+
+    def _lone_camera_depths(self, points, camera: Camera, rolling: bool):
+        """Better depths for one camera's points than the ball's size gives (a blob's radius
+        is biased by a few per cent, and depth with it): on the ground, where each ray meets
+        the plane of the ball's centre; in the air, the scale about the camera at which the
+        points fall with gravity's acceleration (positions, and so accelerations, scale with
+        their distance from the camera along its rays)."""
+        from ._reconstruct import Point3
+
+        c = camera.centre_m
+        r = self.goal.ball_radius_m
+        out = []
+        if rolling:
+            for p in points:
+                d = p.position_m - c
+                if abs(d[2]) < 1e-6:
+                    return points
+                s = (r - c[2]) / d[2]
+                if s <= 0:
+                    return points
+                out.append(Point3(p.t_s, c + s * d, p.covariance, p.cameras))
+            return out
+        free = [p for p in points if p.position_m[2] > r + 0.05]
+        if len(free) < 5:
+            return points
+        rel = kinematic_fit_free(free)[0]
+        if rel > -2.0:
+            return points
+        scale = float(np.clip(-GRAVITY_MPS2 / rel, 0.6, 1.6))
+        return [Point3(p.t_s, c + scale * (p.position_m - c), p.covariance * scale**2,
+                       p.cameras) for p in points]
 
 
 def _to_numpy(result: FitResult) -> FitResult:

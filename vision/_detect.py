@@ -240,7 +240,14 @@ class BallDetector:
         bg_v = _sample(self._bg8[2], xout / 2 - 0.25, yout / 2 - 0.25)
         contrast = np.maximum(np.abs(ball_y - bg_y) / t_y,
                               (np.abs(ball_u - bg_u) + np.abs(ball_v - bg_v)) / t_c)
-        return contrast > 2.0
+        # And the outside is background indeed, not the ball going on a little less bright
+        # (its shaded side) than the threshold.
+        out_y = _sample(frame.y, xout, yout)
+        out_u = _sample(frame.u, xout / 2 - 0.25, yout / 2 - 0.25)
+        out_v = _sample(frame.v, xout / 2 - 0.25, yout / 2 - 0.25)
+        residue = np.maximum(np.abs(out_y - bg_y) / t_y,
+                             (np.abs(out_u - bg_u) + np.abs(out_v - bg_v)) / t_c)
+        return (contrast > 2.0) & (residue < 0.5)
 
     # ---------------------------------------------------------------------------- search
 

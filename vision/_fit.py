@@ -75,6 +75,8 @@ class Observations(NamedTuple):
         radius_px: measured radius, px.
         sigma_radius_px: its standard error, px (``inf``: not used).
         mask: real observations.
+        spin_prior_radps: the spin prior's standard deviation, rad/s (scalar; small for one
+            camera, whose scale comes from gravity alone, which a free Magnus force mimics).
     """
 
     camera: Int[Array, " M"]
@@ -84,6 +86,7 @@ class Observations(NamedTuple):
     radius_px: Float[Array, " M"]
     sigma_radius_px: Float[Array, " M"]
     mask: Bool[Array, " M"]
+    spin_prior_radps: Float[Array, ""]
 
 
 class FitResult(NamedTuple):
@@ -135,7 +138,7 @@ class TrackFitter(eqx.Module):
     rolling: bool = eqx.field(static=True)
     step_s: float = eqx.field(static=True)
     num_steps: int = eqx.field(static=True)
-    max_iterations: int = eqx.field(static=True, default=30)
+    max_iterations: int = eqx.field(static=True, default=60)
     method: str = eqx.field(static=True, default="lm")
 
     @property
@@ -199,13 +202,13 @@ class TrackFitter(eqx.Module):
         res = jnp.concatenate([r_uv, r_rad[:, None]], axis=1)
         return jnp.where(obs.mask[:, None], res, 0.0), grid, rate
 
-    def _prior(self, theta):
+    def _prior(self, theta, obs: Observations):
         if self.rolling:
             # Unused unknowns pinned at zero; the rolling resistance as its prior says.
             sig = jnp.asarray([1e3, 1e3, 1e-3, 1e3, 1e3, 1e-3, 1.0, 1e-3, 1e-3], theta.dtype)
         else:
-            s = SPIN_PRIOR_RADPS / SPIN_SCALE
-            sig = jnp.asarray([1e3] * 6 + [s, s, s], theta.dtype)
+            s = obs.spin_prior_radps / SPIN_SCALE
+            sig = jnp.concatenate([jnp.full(6, 1e3, theta.dtype), jnp.full(3, s, theta.dtype)])
         return theta / sig
 
     def loss(self, theta, aero, cams, obs):
@@ -213,7 +216,7 @@ class TrackFitter(eqx.Module):
         res = self._residuals(theta, aero, cams, obs)
         a = jnp.abs(res)
         huber = jnp.where(a <= HUBER_DELTA, 0.5 * res * res, HUBER_DELTA * (a - 0.5 * HUBER_DELTA))
-        return jnp.sum(huber) + 0.5 * jnp.sum(self._prior(theta) ** 2)
+        return jnp.sum(huber) + 0.5 * jnp.sum(self._prior(theta, obs) ** 2)
 
     def _levenberg_marquardt(self, theta0, aero, cams, obs):
         # Gauss-Newton on the IRLS-weighted residuals with Levenberg-Marquardt damping. Each
@@ -222,12 +225,12 @@ class TrackFitter(eqx.Module):
         # after it changes the cost by less than a part in 10^7).
         def evaluate(th):
             res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
-            stacked = jnp.concatenate([res.ravel(), self._prior(th)])
+            stacked = jnp.concatenate([res.ravel(), self._prior(th, obs)])
             return (stacked, grid), (stacked, res, grid, rate)
 
         def primal(th):
             res, _, _ = self._residuals_and_grid(th, aero, cams, obs)
-            return jnp.concatenate([res.ravel(), self._prior(th)])
+            return jnp.concatenate([res.ravel(), self._prior(th, obs)])
 
         def robust_cost(r):
             a = jnp.abs(r)
@@ -295,7 +298,7 @@ class TrackFitter(eqx.Module):
 
             def outputs(th):
                 res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
-                return (res, grid, self._prior(th)), (res, grid, rate)
+                return (res, grid, self._prior(th, obs)), (res, grid, rate)
 
             (j_res, j_grid, j_prior), (res, grid, rate) = jax.jacfwd(
                 outputs, has_aux=True)(theta)
@@ -349,7 +352,7 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 
 
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
-                     size: int) -> Observations:
+                     size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS) -> Observations:
     """Observations padded (or cut, keeping the latest) to ``size``."""
     n = len(t_s)
     if n > size:
@@ -367,4 +370,5 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
     put = jax.device_put
     return Observations(put(p(camera, 0)), put(p(t_s, 0.0)), put(p(uv_px, 0.0, (2,))),
                         put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
-                        put(p(sigma_radius_px, math.inf)), put(mask))
+                        put(p(sigma_radius_px, math.inf)), put(mask),
+                        put(np.asarray(spin_prior_radps, float)))

@@ -42,6 +42,15 @@ class Point3:
     ray_gap_m: float = 0.0
 
     @property
+    def information(self) -> np.ndarray:
+        """The inverse covariance (computed once)."""
+        info = self.__dict__.get("_information")
+        if info is None:
+            info = np.linalg.inv(self.covariance + 1e-10 * np.eye(3))
+            self.__dict__["_information"] = info
+        return info
+
+    @property
     def sigma_m(self) -> float:
         """RMS of the position's standard errors, m."""
         return float(np.sqrt(np.trace(self.covariance) / 3.0))

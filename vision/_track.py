@@ -105,12 +105,12 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     acceleration's prior: gravity in the air, none for a ball on the ground."""
     t_ref = points[-1].t_s if t_ref is None else t_ref
     pos = np.array([p.position_m for p in points])
-    cov = np.array([p.covariance for p in points]) + 1e-10 * np.eye(3)
+    cov = np.array([p.covariance for p in points])
     tau = np.array([p.t_s for p in points]) - t_ref
     on_ground = on_the_ground(pos, cov, radius_m)
     prior = np.array([0.0, 0.0, 0.0 if on_ground else -GRAVITY_MPS2])
     sig_a = np.array([ACCEL_PRIOR_MPS2, ACCEL_PRIOR_MPS2, 0.3 if on_ground else ACCEL_PRIOR_MPS2])
-    w = np.linalg.inv(cov)  # (n, 3, 3)
+    w = np.array([p.information for p in points])  # (n, 3, 3)
     # The design of point i is [I, tau_i I, tau_i^2/2 I]: its blocks of A^T W A are
     # c_j c_k W_i with c = (1, tau, tau^2/2).
     c = np.stack([np.ones_like(tau), tau, 0.5 * tau * tau], axis=1)  # (n, 3)

@@ -47,6 +47,7 @@ class Frame:
     u: np.ndarray
     v: np.ndarray
     arrived_s: float
+    owner: object = None  # what owns the planes' memory (a decoded frame), kept alive
 
 
 def _plane(plane, height: int, width: int) -> np.ndarray:
@@ -139,16 +140,17 @@ class FileSource:
                 if vf.format.name not in ("yuv420p", "yuvj420p"):
                     vf = vf.reformat(format="yuv420p")
                 h, w = vf.height, vf.width
-                y = _plane(vf.planes[0], h, w).copy()
-                u = _plane(vf.planes[1], (h + 1) // 2, (w + 1) // 2).copy()
-                v = _plane(vf.planes[2], (h + 1) // 2, (w + 1) // 2).copy()
+                # Views of the decoder's planes, no copies: the frame keeps its buffers alive.
+                y = _plane(vf.planes[0], h, w)
+                u = _plane(vf.planes[1], (h + 1) // 2, (w + 1) // 2)
+                v = _plane(vf.planes[2], (h + 1) // 2, (w + 1) // 2)
                 t = float(self.camera.frame_time_s(index))
                 if self.realtime:
                     due = start + (t - self.camera.t0_s)
                     delay = due - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                frame = Frame(self.camera_index, index, t, y, u, v, time.monotonic())
+                frame = Frame(self.camera_index, index, t, y, u, v, time.monotonic(), vf)
                 with self._cond:
                     while len(self._queue) >= self._limit and not self._stop:
                         self._cond.wait(0.1)
