@@ -207,8 +207,16 @@ class Judge:
         self.states[track.id].last_fit_instant = self.instants
         return fit
 
+    @property
+    def _cameras_disagree(self) -> bool:
+        # Instants at which every camera saw a ball-sized blob and no two of their rays met
+        # (a synchronised, calibrated rig has none: benchmarks/README.md).
+        return self.tracker.ray_rejects >= max(6, int(0.03 * self.fps))
+
     def _emit_goal(self, track: Track, state: _TrackState, fit: SegmentFit,
                    frame: Frame) -> list[Decision]:
+        if self._cameras_disagree:
+            return []  # cameras out of sync: the end of the stream says so, no goal
         if not state.seen_outside:
             # First seen inside the goal: its crossing was not seen; the play's end says
             # uncertain (never a goal on a ball that may have come in any way).
@@ -218,7 +226,7 @@ class Judge:
         return [decision]
 
     def _maybe_goal(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
-        if state.goal is not None or not track.confirmed:
+        if state.goal is not None or not track.confirmed or self._cameras_disagree:
             return []
         obs = track.last
         depth = float(self.goal.box_depth_m(obs.point.position_m))
@@ -257,7 +265,7 @@ class Judge:
     def _maybe_rest(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
         # A ball slowing to rest near the line: fit it now and then (a keeper's save behind
         # the line is a goal while the ball still lies there).
-        if state.goal is not None or not track.confirmed:
+        if state.goal is not None or not track.confirmed or self._cameras_disagree:
             return []
         if self.instants - state.last_fit_instant < max(4, int(self.fps / 8)):
             return []
@@ -328,7 +336,10 @@ class Judge:
         else:
             v = verdict(fit.margin_m, fit.margin_sigma_m, final=True)
             reason = ""
-            if v is Verdict.GOAL and not state.seen_outside:
+            if v is Verdict.GOAL and self._cameras_disagree:
+                v = Verdict.UNCERTAIN
+                reason = "the cameras disagree (out of sync or miscalibrated)"
+            elif v is Verdict.GOAL and not state.seen_outside:
                 v = Verdict.UNCERTAIN
                 reason = ("the ball was first seen inside the goal: how it got there (over the "
                           "line, or round the frame) was not seen")
@@ -373,21 +384,22 @@ class Judge:
         cameras do not see the same instant or are not where the calibration puts them.
         """
         rejects = self.tracker.ray_rejects
-        if rejects >= max(10, int(0.05 * self.fps)) and not any(
-                st.seen_outside for st in self.states.values()):
+        if self._cameras_disagree:
             return (f"the cameras disagree about the ball's position: at {rejects} instants "
                     f"every camera saw a ball whose rays miss the others': the streams are out "
                     f"of sync (check t0 and fps) or a camera's calibration is wrong")
         gaps, expected = [], []
         for track in self.tracker.history:
             for o in track.observations:
-                if len(o.blobs) >= 2 and o.point.ray_gap_m > 0:
+                if len(o.blobs) >= 2 and o.point.ray_sigma_m > 0:
                     gaps.append(o.point.ray_gap_m)
-                    expected.append(o.point.sigma_m)
+                    expected.append(o.point.ray_sigma_m)
         if len(gaps) < 10:
             return None
         gap = float(np.median(gaps))
-        allowed = max(0.03, 6.0 * float(np.median(expected)))
+        # The rays should miss by about their lateral errors; a median five times that (and
+        # more than 3 cm) is not noise.
+        allowed = max(0.03, 5.0 * float(np.median(expected)))
         if gap <= allowed:
             return None
         return (f"the cameras disagree about the ball's position: their rays miss each other by "

@@ -40,6 +40,7 @@ class Point3:
     covariance: np.ndarray
     cameras: tuple[int, ...]
     ray_gap_m: float = 0.0
+    ray_sigma_m: float = 0.0  # the rays' expected miss from the blobs' errors, m
 
     @property
     def information(self) -> np.ndarray:
@@ -91,7 +92,8 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | N
     b = np.einsum("n,nij,nj->i", w, projs, origins)
     point = np.linalg.solve(a, b)
     gaps = np.linalg.norm(np.einsum("nij,nj->ni", projs, point - origins), axis=1)
-    return Point3(t_s, point, np.linalg.inv(a), tuple(sorted(keys)), float(gaps.max()))
+    return Point3(t_s, point, np.linalg.inv(a), tuple(sorted(keys)), float(gaps.max()),
+                  float(np.sqrt(np.sum(sigma**2))))
 
 
 def point_from_size(camera: Camera, camera_index: int, blob: Blob, radius_m: float,
