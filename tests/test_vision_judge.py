@@ -235,3 +235,26 @@ def test_live_camera_that_is_not_there(clips, capsys):
     assert code == 2 and "camera 97" in one_error(err)
     code = main(["judge", "--calibration", str(clips["goal"] / "calib.json")])
     assert code == 2 and "--video" in one_error(capsys.readouterr().err)
+
+
+def test_bounded_memory_restarts_long_tracks(clips, monkeypatch):
+    # A track longer than the bound is ended and the ball carried on in a new one, with what
+    # was seen and decided: no second decision for the same play.
+    import vision._track as track_module
+    from vision import FileSource, Judge
+    from vision._video import synchronised
+
+    monkeypatch.setattr(track_module, "MAX_TRACK_OBSERVATIONS", 40)
+    clip = clips["goal"]
+    calib = load_calibration(clip / "calib.json")
+    sources = [FileSource(clip / f"{c.name}.mp4", c, k) for k, c in enumerate(calib.cameras)]
+    judge = Judge(calib)
+    decisions = []
+    for group in synchronised(sources):
+        decisions.extend(judge.feed(group))
+    decisions.extend(judge.finish())
+    for s in sources:
+        s.close()
+    assert len(judge.tracker.history) >= 2
+    assert all(len(t.observations) <= 41 for t in judge.tracker.history)
+    assert [d.verdict.value for d in decisions] == ["goal"]

@@ -23,12 +23,11 @@ from ._camera import apparent_radius_px, project
 from ._goal import GoalFrame
 from ._video import Frame
 
-ENCLOSING = False
-EDGES = True
-ROBUST = "asym"
-SELF_SHADOW = True
-SHADOWS = True
+# The second threshold of a blob, relative to its own 90th-percentile strength: it trims the
+# colour that compression smears round a moving ball.
 ADAPTIVE = 0.25
+# Chroma threshold (|dU| + |dV|, grey levels): above compression's chroma noise near a moving
+# ball (8-16 measured at CRF 20-28), below a ball's colour against grass (40-60).
 CHROMA_T = 24.0
 
 
@@ -341,14 +340,14 @@ class BallDetector:
         # Shadows: darker, with little change of colour beyond the loss of saturation that
         # darkening brings (the grass's own chroma shrinks with its brightness).
         dark = cv2.subtract(by, y)
-        rows, cols = np.nonzero(dark > 0.5 * t_y) if SHADOWS else ((), ())
+        rows, cols = np.nonzero(dark > 0.5 * t_y)
         if len(rows):
             yv = y[rows, cols].astype(np.float32)
             bv_ = by[rows, cols].astype(np.float32)
             ratio = (yv + 1.0) / (bv_ + 1.0)
             shadow = (ratio > 0.2) & (chroma[rows, cols] < 6.0 + 1.1 * (1.0 - ratio) *
                                       sat[rows, cols])
-            if expected_radius_px is not None and SELF_SHADOW and precise:
+            if expected_radius_px is not None and precise:
                 # A shaded ball's dark side looks like a shadow on the grass; within the disc
                 # the lit part places (of the radius the calibration predicts) it is ball.
                 lit = score.copy()
@@ -461,7 +460,7 @@ class BallDetector:
         if clipped:
             sigma *= 6.0
         cx, cy = mu_x, mu_y
-        if EDGES and precise and expected_radius_px is not None and len(pts) >= 12:
+        if precise and expected_radius_px is not None and len(pts) >= 12:
             # Where the ball meets a background of its own colour (the white line, a post,
             # its own shaded side against dark grass) the outline is not its edge: fit the
             # disc of the predicted radius to the outline where the edge is visible.
@@ -518,14 +517,15 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
 
 
 def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radius: float,
-                  radius_sigma: float, iterations: int = 6, robust: str | None = None):
+                  radius_sigma: float, iterations: int = 6, robust: str = "asym"):
     """Fit a disc swept along ``angle`` (a blurred ball) to a blob's outline, from outside.
 
     The outline of a shaded ball is exact on its lit side and cut short on its dark side (and
     wherever something hides it), so the points may lie inside the true silhouette but not
-    outside it: residuals outward are weighted fully and inward ones lightly, and the radius
-    is held near the one the calibration predicts. What is fitted is the streak's middle, its
-    length and its radius.
+    outside it. With ``robust="asym"`` residuals outward are weighted fully and inward ones
+    lightly; with ``"tukey"`` (for points already known to be on the true edge) Tukey's
+    biweight drops the few that are not. The radius is held near the one the calibration
+    predicts. What is fitted is the streak's middle, its length and its radius.
 
     Arguments:
         points: ``(N, 2)`` outline pixel centres.
@@ -534,6 +534,8 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         length: start for the streak length (beyond the disc), px.
         radius: the predicted radius, px.
         radius_sigma: how far the radius may stray, px.
+        iterations: Gauss-Newton iterations at most.
+        robust: ``"asym"`` or ``"tukey"``.
 
     Returns:
         ``(u, v, length, radius)`` or None when the fit fails.
@@ -552,7 +554,7 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         dist = np.linalg.norm(q, axis=1) + 1e-9
         e = dist - (r - inward)
         n = q / dist[:, None]
-        if (robust or ROBUST) == "asym":
+        if robust == "asym":
             w = np.where(e > 0.0, 1.0, 0.08)
         else:
             # Tukey's biweight: a cut (shaded or hidden) part of the outline drops out.

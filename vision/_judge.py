@@ -121,12 +121,19 @@ class Judge:
         out: list[Decision] = []
         ball = result.ball
         if ball is not None and result.confirmed_now:
-            self.states.setdefault(ball.id, _TrackState())
+            state = self.states.setdefault(ball.id, _TrackState())
+            before = self.states.get(ball.continues) if ball.continues is not None else None
+            if before is not None:
+                # The same ball in a new track: what was seen and decided carries over.
+                state.seen_outside, state.relevant = before.seen_outside, before.relevant
+                state.goal = before.goal
             # Catch up on the observations made before the track was confirmed.
             for obs in ball.observations:
                 self._note_raw(ball, obs)
         if ball is not None:
             state = self.states.setdefault(ball.id, _TrackState())
+            # Once the play's goal is given, the rest of the track only needs to be followed.
+            self.tracker.precise = state.goal is None
             if result.new_observation:
                 self._note_raw(ball, ball.last)
                 out.extend(self._maybe_goal(ball, state, first))
@@ -146,7 +153,7 @@ class Judge:
             # The first half second: a ball in view from the first frame leaves a ghost in
             # the median background; a fast blend (the tracked candidates frozen) clears it.
             if self.instants % 2 == 0:
-                self._update_backgrounds(usable, alpha=0.25, bands=2)
+                self._update_backgrounds(usable, alpha=0.3, bands=4)
         elif self.instants % self._update_every == 0:
             self._update_backgrounds(usable)
         self.decisions.extend(out)

@@ -42,6 +42,12 @@ ACCEL_PRIOR_MPS2 = 8.0
 BREAK_CHI2 = 25.0  # a 5-sigma innovation
 BREAK_MIN_M = 0.01
 HISTORY = 100
+# A followed ball farther than REPLACE_FAR_M from the goal box gives way to a candidate within
+# REPLACE_NEAR_M of it, m.
+REPLACE_FAR_M = 3.0
+REPLACE_NEAR_M = 1.5
+# The most observations one track keeps (about a minute at 240 frames/s).
+MAX_TRACK_OBSERVATIONS = 15000
 # Closer to the goal box than this, m, the ball is measured with every refinement.
 NEAR_GOAL_M = 2.0
 
@@ -114,9 +120,10 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     # The design of point i is [I, tau_i I, tau_i^2/2 I]: its blocks of A^T W A are
     # c_j c_k W_i with c = (1, tau, tau^2/2).
     c = np.stack([np.ones_like(tau), tau, 0.5 * tau * tau], axis=1)  # (n, 3)
-    blocks = np.einsum("nj,nk,nab->jakb", c, c, w).reshape(9, 9)
-    wp = np.einsum("nab,nb->na", w, pos)  # (n, 3)
-    rhs = np.einsum("nj,na->ja", c, wp).reshape(9)
+    cc = c[:, :, None] * c[:, None, :]
+    blocks = np.tensordot(cc, w, axes=([0], [0])).transpose(0, 2, 1, 3).reshape(9, 9)
+    wp = np.matmul(w, pos[:, :, None])[:, :, 0]  # (n, 3)
+    rhs = (c.T @ wp).reshape(9)
     info = blocks
     info[6:, 6:] += np.diag(1.0 / sig_a**2)
     rhs[6:] += prior / sig_a**2
@@ -208,6 +215,7 @@ class Track:
     misses: int = 0
     pending: tuple | None = None  # (observation, innovation) of a point the segment missed
     ended: bool = False
+    continues: int | None = None  # the id of the track this one carries on (bounded memory)
     _kin: Kinematics | None = field(default=None, repr=False)
     _kin_key: tuple | None = field(default=None, repr=False)
 
@@ -294,6 +302,9 @@ class Tracker:
         # Instants at which cameras saw ball-sized blobs whose rays all missed each other:
         # many of them, and no ball, means the cameras are out of sync or miscalibrated.
         self.ray_rejects = 0
+        # Whether measurements near the goal are refined (the judge turns it off once it has
+        # decided the play).
+        self.precise = True
         # A track is lost after this many instants without the ball.
         self.max_misses = max(4, int(round(0.25 * self.fps)))
         self.search_every = max(1, int(round(self.fps / 60.0)))
@@ -342,6 +353,8 @@ class Tracker:
         t = float(np.mean([f.t_s for f in present]))
         frame_no = present[0].index
         result = StepResult(t, self.ball)
+        if self.ball is not None and len(self.ball.observations) > MAX_TRACK_OBSERVATIONS:
+            self._restart(result)
         if self.ball is not None:
             self._follow(frames, t, frame_no, result)
         searching = self.ball is None or self._instant % (4 * self.search_every) == 0
@@ -358,21 +371,22 @@ class Tracker:
         times: dict[int, float] = {}
         spread = math.sqrt(max(np.trace(cov_pred), 0.0))
         # Near the goal every measurement is refined; far from it a coarse one follows the ball.
-        near = float(self.goal.box_depth_m(p_pred)) > -NEAR_GOAL_M
+        near = self.precise and float(self.goal.box_depth_m(p_pred)) > -NEAR_GOAL_M
         for k, frame in enumerate(frames):
             if frame is None:
                 continue
             cam = self.cameras[k]
-            p_k, _ = kin.predict(frame.t_s)
-            if depth_m(cam, p_k)[0] <= 0.2:
+            p_k = p_pred if abs(frame.t_s - t) < 1e-9 else kin.predict(frame.t_s)[0]
+            depth = float(p_k @ cam.R[2] + cam.tvec[2])
+            if depth <= 0.2:
                 continue
             uv = project(cam, p_k[None])[0]
-            rad = self._expected_radius(cam, p_k)
-            # The window: the ball's size and blur plus the prediction's uncertainty, and
-            # wider after misses (a contact may have turned it).
+            rad = cam.focal_px * self.goal.ball_radius_m / depth
+            # The window: the ball's size and its motion in a frame plus the prediction's
+            # uncertainty, and wider after misses (a contact may have turned it).
             speed = float(np.linalg.norm(kin.velocity_mps))
-            blur = speed / cam.fps * cam.focal_px / max(depth_m(cam, p_k)[0], 0.1)
-            uncertainty = 3.0 * spread * cam.focal_px / max(depth_m(cam, p_k)[0], 0.1)
+            blur = speed / cam.fps * cam.focal_px / depth
+            uncertainty = 3.0 * spread * cam.focal_px / depth
             reach = 1.3 * rad + 0.6 * blur + uncertainty + 3.0 + 3.0 * track.misses * rad
             if not (-reach < uv[0] < cam.width + reach and -reach < uv[1] < cam.height + reach):
                 continue
@@ -384,6 +398,13 @@ class Tracker:
                 continue
             blobs[k] = blob
             times[k] = frame.t_s
+        if len(blobs) == 1 and len(self.cameras) > 1 and self._instant % self.search_every == 0:
+            # One camera sees the ball where the track says: the others may see it elsewhere
+            # (the track's depth from one camera can be wrong). Their candidates whose rays
+            # meet this one's give the point; a track that was off starts a new segment.
+            found = self._reacquire(frames, blobs, t)
+            if found is not None:
+                blobs, times = found
         # The prediction stands in for a lone camera's depth, loosely (a contact may have
         # changed the motion since).
         point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)))
@@ -428,6 +449,24 @@ class Tracker:
         track.append(obs)
         self._move_back(track)
         result.closed_segment = before
+
+    def _reacquire(self, frames, blobs: dict[int, Blob], t: float):
+        (k, blob), = blobs.items()
+        times = {k: frames[k].t_s}
+        best = None
+        for j, frame in enumerate(frames):
+            if j == k or frame is None or not self.detectors[j].ready:
+                continue
+            for other in self.detectors[j].search(frame):
+                pair = {k: blob, j: other}
+                point = triangulate_blobs(self.cameras, pair, t)
+                if point is None or not self._plausible(point) or not self._size_ok(pair, point):
+                    continue
+                if point.ray_gap_m > max(0.03, 4.0 * point.ray_sigma_m):
+                    continue
+                if best is None or point.ray_gap_m < best[0]:
+                    best = (point.ray_gap_m, pair, {**times, j: frame.t_s})
+        return None if best is None else (best[1], best[2])
 
     def _move_back(self, track: Track) -> None:
         # Re-home up to 4 points before a break that the new segment's extrapolation explains
@@ -488,17 +527,34 @@ class Tracker:
             out.append(new.index)
         return out
 
+    def _restart(self, result: StepResult) -> None:
+        # Bounded memory on a live stream: a track this long is ended (its plays are decided
+        # as at any end) and the ball goes on in a new one from its latest segment's points.
+        old = self.ball
+        self._miss_out(old, result)
+        result.lost, result.closed_segment = False, None  # the old track is decided as finished
+        track = self._new_track()
+        for obs in old.segment_points(limit=12):
+            track.append(Observation(obs.t_s, obs.frame, obs.blobs, obs.frame_times, obs.point))
+        track.confirmed = True
+        track.continues = old.id
+        self.ball = track
+        self.history = (self.history + [track])[-HISTORY:]
+        result.confirmed_now = True
+
+    def _miss_out(self, track: Track, result: StepResult) -> None:
+        track.ended = True
+        track.pending = None
+        track.segments[-1].closed = True
+        self.finished.append(track)
+        self.ball = None
+        result.lost = True
+        result.closed_segment = track.segments[-1].index
+
     def _miss(self, track: Track, result: StepResult) -> None:
         track.misses += 1
         if track.misses > self.max_misses:
-            track.ended = True
-            if track.pending is not None:
-                track.pending = None
-            track.segments[-1].closed = True
-            self.finished.append(track)
-            self.ball = None
-            result.lost = True
-            result.closed_segment = track.segments[-1].index
+            self._miss_out(track, result)
 
     # --------------------------------------------------------------------------- search
 
@@ -550,7 +606,13 @@ class Tracker:
         for track in self.tentative:
             if track.misses > patience:
                 continue
-            if self.ball is None and self._is_ball(track):
+            if (self.ball is None or self._replaceable(self.ball, track)) and \
+                    self._is_ball(track):
+                if self.ball is not None:
+                    # A ball that stayed away from the goal gives way to one that comes to it
+                    # (a wrong pairing of blobs followed elsewhere, or another ball).
+                    self._miss_out(self.ball, result)
+                    result.lost, result.closed_segment = False, None
                 track.confirmed = True
                 self.ball = track
                 self.history = (self.history + [track])[-HISTORY:]
@@ -584,7 +646,9 @@ class Tracker:
                             continue
                         if not self._size_ok(blobs, point):
                             continue
-                        if point.ray_gap_m > 0.08 + 0.02 * point.sigma_m / 0.01:
+                        # The rays must meet within their errors (a wrong pairing meets
+                        # only by chance, and seldom that closely).
+                        if point.ray_gap_m > max(0.03, 4.0 * point.ray_sigma_m):
                             rejected_by_rays = True
                             continue
                         if any(np.linalg.norm(point.position_m - q) < 0.15 for q in seen):
@@ -604,12 +668,24 @@ class Tracker:
                         out.append((point, {k: blob}, {k: frames[k].t_s}))
         return out
 
+    def _replaceable(self, ball: Track, candidate: Track) -> bool:
+        # The followed ball has stayed far from the goal for a while, the candidate is near it.
+        if ball.span_s < 0.2:
+            return False
+        recent = [o.point.position_m for o in ball.observations[-24:]]
+        far = float(np.max(self.goal.box_depth_m(np.array(recent)))) < -REPLACE_FAR_M
+        near = float(self.goal.box_depth_m(candidate.last.point.position_m)) > -REPLACE_NEAR_M
+        return far and near
+
     def _size_ok(self, blobs, point) -> bool:
+        ratios = []
         for k, blob in blobs.items():
             expected = self._expected_radius(self.cameras[k], point.position_m)
-            if not 0.6 < blob.radius_px / expected < 1.6:
+            ratios.append(blob.radius_px / expected)
+            if not 0.6 < ratios[-1] < 1.6:
                 return False
-        return True
+        # Seen by several cameras, one ball is the same size in each for its distance.
+        return len(ratios) < 2 or max(ratios) / min(ratios) < 1.5
 
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring)."""
