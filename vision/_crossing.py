@@ -180,6 +180,11 @@ class SegmentFitter:
             theta0 = initial_theta(rolling, p0, v0)
             r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, data))
             score = float(r.chi2) + 2.0 * (5 if rolling else 9)
+            if not rolling and len(models) > 1:
+                # A flight through the ground is no ball's: the ground model is kept then.
+                span = (r.grid_t_s >= 0.0) & (r.grid_t_s <= window[-1].t_s - t_ref)
+                if np.min(r.grid_state[span, 2]) < self.goal.ball_radius_m - 0.03:
+                    score = math.inf
             if best is None or score < best[0]:
                 best = (score, rolling, r)
         _, rolling, r = best
@@ -258,6 +263,10 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     beyond = max(t[k] - t_last_obs, 0.0)
     model = 0.5 * MODEL_ACCEL_SIGMA_MPS2 * beyond**2
     margin_sigma = math.sqrt(max(var, 0.0) + SYSTEMATIC_SIGMA_M**2 + model**2)
+    # A fitted path through the ground is no ball's: such a fit decides nothing.
+    dip = goal.ball_radius_m - float(np.min(pos[:, 2]))
+    if dip > 0.03:
+        margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
     inside = np.nonzero(depth >= 0.0)[0]
     if len(inside):

@@ -59,6 +59,7 @@ class Blob:
     clipped: bool
     near_frame: bool
     sigma_px: float
+    colour: tuple[float, float] = (128.0, 128.0)  # mean chroma (U, V) inside the blob
 
 
 def _frame_mask(camera: Camera, goal: GoalFrame) -> np.ndarray:
@@ -453,8 +454,11 @@ class BallDetector:
         sigma = 0.5 + 0.02 * length + 0.5 * abs(1.0 - min(fill, 1.5))
         if expected_radius_px is not None:
             # A blob smaller than the ball it should be is part of it (the rest against
-            # something of its colour, or hidden): its centre is off by up to the deficit.
-            sigma += 1.5 * max(0.0, 1.0 - radius / expected_radius_px) * expected_radius_px
+            # something of its colour, or hidden): its centre is off by up to the deficit. One
+            # larger than the ball has something else in it (a glove, a foot, a shadow).
+            ratio = radius / expected_radius_px
+            sigma += 1.5 * max(0.0, 1.0 - ratio) * expected_radius_px
+            sigma += 2.0 * max(0.0, ratio - 1.2) * expected_radius_px
         if near:
             sigma *= 4.0
         if clipped:
@@ -478,9 +482,18 @@ class BallDetector:
                     # The edge seen is shorter than the whole outline: less precise.
                     sigma = (0.5 + 0.02 * length + 0.3 * shift
                              + 0.5 * (1.0 - reliable.mean()))
+        half = cv2.resize(filled, (max(filled.shape[1] // 2, 1), max(filled.shape[0] // 2, 1)),
+                          interpolation=cv2.INTER_NEAREST)
+        hy, hx = gy0 // 2, gx0 // 2
+        cu_roi = frame.u[hy:hy + half.shape[0], hx:hx + half.shape[1]]
+        cv_roi = frame.v[hy:hy + half.shape[0], hx:hx + half.shape[1]]
+        if cu_roi.shape == half.shape and half.any():
+            colour = (float(cv2.mean(cu_roi, mask=half)[0]), float(cv2.mean(cv_roi, mask=half)[0]))
+        else:
+            colour = (128.0, 128.0)
         return Blob(u=gx0 + cx, v=gy0 + cy, radius_px=radius, length_px=length,
                     angle_rad=angle, area_px=area, fill=fill, contrast=contrast,
-                    clipped=clipped, near_frame=near, sigma_px=sigma)
+                    clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
 
 
 def _sample(plane: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

@@ -42,6 +42,8 @@ ACCEL_PRIOR_MPS2 = 8.0
 BREAK_CHI2 = 25.0  # a 5-sigma innovation
 BREAK_MIN_M = 0.01
 HISTORY = 100
+# The most a ball's mean chroma (|dU| + |dV|, grey levels) changes between frames.
+COLOUR_TOLERANCE = 25.0
 # A followed ball farther than REPLACE_FAR_M from the goal box gives way to a candidate within
 # REPLACE_NEAR_M of it, m.
 REPLACE_FAR_M = 3.0
@@ -396,6 +398,8 @@ class Tracker:
             ratio = blob.radius_px / rad
             if not 0.35 < ratio < 1.8:
                 continue
+            if not self._same_colour(track, k, blob):
+                continue
             blobs[k] = blob
             times[k] = frame.t_s
         if len(blobs) == 1 and len(self.cameras) > 1 and self._instant % self.search_every == 0:
@@ -449,6 +453,15 @@ class Tracker:
         track.append(obs)
         self._move_back(track)
         result.closed_segment = before
+
+    def _same_colour(self, track: Track, k: int, blob: Blob) -> bool:
+        # The ball keeps its colour (its chroma: its brightness changes with the light); a
+        # keeper's glove, a boot or a head next to it does not share it, as a rule.
+        seen = [o.blobs[k].colour for o in track.observations[-12:] if k in o.blobs]
+        if len(seen) < 4:
+            return True
+        u, v = np.median(np.array(seen), axis=0)
+        return abs(blob.colour[0] - u) + abs(blob.colour[1] - v) < COLOUR_TOLERANCE
 
     def _reacquire(self, frames, blobs: dict[int, Blob], t: float):
         (k, blob), = blobs.items()
