@@ -92,7 +92,13 @@ def build(family, seed, kwargs, decoys):
                               keeper=False, **kw)
         rng = np.random.default_rng(seed)
         origin = (float(rng.uniform(-0.8, 0.8)), -max(dist, 1.5))
-        return make_scene("shot", seed=seed, speed_mps=speed, origin_m=origin, **kw)
+        try:
+            return make_scene("shot", seed=seed, speed_mps=speed, origin_m=origin, **kw)
+        except ValueError:
+            # No kick in the air covers the distance at the seed's (average) speed: the ball
+            # was driven along the ground.
+            return make_scene("stopped", seed=seed, margin_m=0.6, speed_mps=speed,
+                              keeper=False, **kw)
     return make_scene(family, seed=seed, decoys=decoys, **kwargs)
 
 
@@ -104,6 +110,7 @@ def judge_clip(clip: Path, method: str = "lm"):
         object.__setattr__(fitter, "method", method)
     judge.fitter.warm_up()
     start = time.perf_counter()
+    cpu0, main0 = time.process_time(), time.thread_time()
     decisions = []
     instants = 0
     for group in synchronised(sources):
@@ -111,6 +118,8 @@ def judge_clip(clip: Path, method: str = "lm"):
         decisions.extend(judge.feed(group))
     decisions.extend(judge.finish())
     wall = time.perf_counter() - start
+    judge.cpu_s = time.process_time() - cpu0  # every thread: decoding, judging, fits
+    judge.main_cpu_s = time.thread_time() - main0  # the judging thread alone
     for s in sources:
         s.close()
     return decisions, instants, wall, judge
@@ -204,6 +213,8 @@ def main() -> int:
                "decoys": decoys, "cameras": len(scene.cameras), "fps": scene.cameras[0].fps,
                "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
                "fit_s": judge.fit_seconds, "fits": judge.fits,
+               "cpu_ms_per_instant": 1000 * judge.cpu_s / instants,
+               "main_cpu_ms_per_instant": 1000 * judge.main_cpu_s / instants,
                "load": os.getloadavg()[0]}
         row.update(score(truth, decisions, scene.cameras[0].fps))
         if family == "seed-kick":
@@ -217,7 +228,8 @@ def main() -> int:
               f"{'ok ' if row['correct'] else 'BAD'} "
               f"cross {'' if err is None else f'{err * 1000:6.1f} mm'} "
               f"lat {row.get('latency_frames', '')} "
-              f"{row['instants_per_s']:6.1f} inst/s", flush=True)
+              f"{row['instants_per_s']:6.1f} inst/s cpu {row['cpu_ms_per_instant']:.2f} ms",
+              flush=True)
     report(rows)
     # Decoding alone on the first full-size two-camera clip: the floor of the pipeline.
     first = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
@@ -257,8 +269,12 @@ def report(rows):
             print(f"  latency after the frame past the crossing: median {np.median(lat):.0f} "
                   f"frames ({np.median(lat_s) * 1000:.1f} ms), max {max(lat)} frames "
                   f"({max(lat_s) * 1000:.1f} ms)")
+        cpu = [r["cpu_ms_per_instant"] for r in rs]
+        main_cpu = [r["main_cpu_ms_per_instant"] for r in rs]
         print(f"  throughput: median {np.median(rate):.0f} instants/s "
-              f"(each instant one frame per camera), min {min(rate):.0f}")
+              f"(each instant one frame per camera), min {min(rate):.0f}; CPU per instant: "
+              f"median {np.median(cpu):.2f} ms in all threads, {np.median(main_cpu):.2f} ms in "
+              f"the judging thread (load average {np.median([r['load'] for r in rs]):.1f})")
         if group == "seed-30fps":
             signalled = sum(r["verdict"] == "goal" for r in rs)
             goals = sum(r["true_goal"] for r in rs)

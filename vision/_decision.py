@@ -97,8 +97,10 @@ def _round(v: float, digits: int):
 
 
 def best_fit(fits: list[SegmentFit]) -> SegmentFit | None:
-    """The segment fit with the deepest margin (the one Law 10 is decided on)."""
-    return max(fits, key=lambda f: f.margin_m, default=None)
+    """The segment fit with the deepest margin (the one Law 10 is decided on), among those
+    that are a ball's path (a fit with an infinite uncertainty only when there is no other)."""
+    valid = [f for f in fits if math.isfinite(f.margin_sigma_m)]
+    return max(valid or fits, key=lambda f: f.margin_m, default=None)
 
 
 def decision_from_fit(fit: SegmentFit, v: Verdict, frame: int, decided_t_s: float,

@@ -343,6 +343,11 @@ class Judge:
         else:
             v = verdict(fit.margin_m, fit.margin_sigma_m, final=True)
             reason = ""
+            depth, sigma, _, _ = state.deepest_raw
+            if v is Verdict.UNCERTAIN and depth + 4.0 * sigma < -0.15:
+                # No fit holds up, but the ball was never seen near the goal box.
+                v, reason = Verdict.NO_GOAL, "no fit of its path near the line holds; it was "\
+                    f"never seen within {-(depth + 4 * sigma) * 1000:.0f} mm of the goal"
             if v is Verdict.GOAL and self._cameras_disagree:
                 v = Verdict.UNCERTAIN
                 reason = "the cameras disagree (out of sync or miscalibrated)"

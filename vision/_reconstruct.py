@@ -118,6 +118,13 @@ def point_from_size(camera: Camera, camera_index: int, blob: Blob, radius_m: flo
     point = o + distance * d
     rel = RADIUS_RELATIVE_SIGMA + 0.5 / max(blob.radius_px, 0.5)
     sigma_along = distance * rel
+    if point[2] < radius_m and d[2] < -1e-6:
+        # Below the ground: the blob is smaller than the ball (blur, shading, a low-contrast
+        # background), so the ball is nearer: where the ray meets the plane of a ball on the
+        # ground is the nearest it can be that is not underground.
+        distance = (radius_m - o[2]) / d[2]
+        point = o + distance * d
+        sigma_along = max(sigma_along, 0.25 * distance)
     sigma_across = blob.sigma_px * distance / camera.focal_px
     covariance = (sigma_across**2 * (np.eye(3) - np.outer(d, d))
                   + sigma_along**2 * np.outer(d, d))
