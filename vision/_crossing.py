@@ -263,9 +263,13 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     beyond = max(t[k] - t_last_obs, 0.0)
     model = 0.5 * MODEL_ACCEL_SIGMA_MPS2 * beyond**2
     margin_sigma = math.sqrt(max(var, 0.0) + SYSTEMATIC_SIGMA_M**2 + model**2)
-    # A fitted path through the ground is no ball's: such a fit decides nothing.
+    # A fitted path through the ground is no ball's, and one that misses the images by far
+    # more than their errors is no model of them: such a fit decides nothing.
     dip = goal.ball_radius_m - float(np.min(pos[:, 2]))
-    if dip > 0.03:
+    n_obs = len(sigma_px)
+    rms_all = float(np.sqrt(np.mean((r.residuals[:n_obs, :2] * sigma_px[:, None]) ** 2))) \
+        if n_obs else 0.0
+    if dip > 0.03 or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
         margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
     inside = np.nonzero(depth >= 0.0)[0]

@@ -409,6 +409,14 @@ class Tracker:
             found = self._reacquire(frames, blobs, t)
             if found is not None:
                 blobs, times = found
+        if len(blobs) == 2:
+            pair = triangulate_blobs(self.cameras, blobs, t)
+            if pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m):
+                # The two cameras' rays miss each other: out of sync, or one blob is not the
+                # ball. Counted; the blob nearer the prediction is kept.
+                self.ray_rejects += 1
+                keep = min(blobs, key=lambda k: _ray_distance(self.cameras[k], blobs[k], p_pred))
+                blobs, times = {keep: blobs[keep]}, {keep: times[keep]}
         # The prediction stands in for a lone camera's depth, loosely (a contact may have
         # changed the motion since).
         point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)))
