@@ -84,13 +84,10 @@ def truncated(integrator: AbstractIntegrator, needed_s: float) -> AbstractIntegr
         needed_s: the time the outputs depend on (the crossing, or the end of the flight).
 
     Returns:
-        The same integrator with a shorter ``t_max_s`` (never longer than its own); RK4 with
-        its stages unrolled (the tangents then run in one fused step).
+        The same integrator with a shorter ``t_max_s`` (never longer than its own).
     """
     t_max = min(integrator.t_max_s,
                 TRUNCATION_S * math.ceil((needed_s + TRUNCATION_S) / TRUNCATION_S))
-    if isinstance(integrator, RK4):
-        return dataclasses.replace(integrator, t_max_s=t_max, unroll_stages=True)
     return dataclasses.replace(integrator, t_max_s=t_max)
 
 
