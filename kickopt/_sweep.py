@@ -159,7 +159,9 @@ class SweepResult(NamedTuple):
         integrator: the RK4 used.
         pilot_error_m: the largest goal-plane error of that step on the pilot (None when
             the integrator was given).
-        wall_time_s: evaluation time, pilot included, s.
+        wall_time_s: evaluation time, pilot and compilation included, s.
+        kicks_per_s: the rate once the program runs: the kicks after the first chunk over
+            the time after it (the whole sweep's rate when it is one chunk).
         devices, processes: how many devices and processes shared the work.
         dtype: ``float64`` or ``float32``.
         horizon_s: how far every flight was integrated before the ones still going were
@@ -175,6 +177,7 @@ class SweepResult(NamedTuple):
     integrator: RK4
     pilot_error_m: float | None
     wall_time_s: float
+    kicks_per_s: float
     devices: int
     processes: int
     dtype: str
@@ -464,8 +467,12 @@ def sweep(
             pending = (i, result)
         report(*pending)
 
+    first_done = []
+
     def store(i, result):
         res, vals = _fetch(result)
+        if not first_done:
+            first_done.append((time.perf_counter(), min(step, n)))
         end = min(i + step, n)
         for k in out:
             out[k][i:end] = res[k][:end - i]
@@ -488,8 +495,12 @@ def sweep(
         if reruns:
             run(cut + start, integrator, restore)
     del out["end_t_s"]
+    ended = time.perf_counter()
+    (t_first, n_first) = first_done[0]
+    rate = ((n - n_first) / (ended - t_first) if n > n_first and ended > t_first
+            else n / (ended - began))
     return SweepResult(out, values, start, stop, size, integrator, pilot_error,
-                       time.perf_counter() - began, len(devices), jax.process_count(), dtype,
+                       ended - began, rate, len(devices), jax.process_count(), dtype,
                        first.t_max_s, reruns)
 
 

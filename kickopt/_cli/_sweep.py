@@ -174,11 +174,11 @@ def _progress(args, total_label: str):
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                    TextColumn("kicks"), TimeElapsedColumn(), TextColumn("eta"),
                    TimeRemainingColumn(), console=Console(stderr=True), transient=True)
-    task = bar.add_task(total_label, total=None)
+    task = bar.add_task(f"{total_label} (choosing the step, compiling)", total=None)
     bar.start()
 
     def update(done, total):
-        bar.update(task, completed=done, total=total)
+        bar.update(task, completed=done, total=total, description=total_label)
 
     return update, bar.stop
 
@@ -485,7 +485,7 @@ def _report(arrays, result, mode) -> dict:
     report["devices"] = result.devices
     report["processes"] = result.processes
     report["wall_time_s"] = result.wall_time_s
-    report["kicks_per_s"] = (result.stop - result.start) / result.wall_time_s
+    report["kicks_per_s"] = result.kicks_per_s
     return report
 
 
@@ -495,9 +495,9 @@ def _print_report(report, args) -> None:
            f"pilot {integrator['pilot_error_m'] * 1e3:.3f} mm" if integrator["chosen"]
            else "given with --step")
     print(f"sweep {report['scenario']} ({report['model']}): {report['points']} kicks in "
-          f"{report['wall_time_s']:.2f} s ({report['kicks_per_s']:,.0f} kicks/s, "
-          f"{report['devices']} device(s), {report['processes']} process(es), "
-          f"{report['dtype']})")
+          f"{report['wall_time_s']:.2f} s, step choice and compilation included "
+          f"({report['kicks_per_s']:,.0f} kicks/s once running; {report['devices']} "
+          f"device(s), {report['processes']} process(es), {report['dtype']})")
     print(f"integrator  RK4, {integrator['step_s'] * 1e3:g} ms steps ({how})")
     if report["mode"] == "monte-carlo":
         lo, hi = report["p_goal_ci95"]
