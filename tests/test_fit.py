@@ -84,6 +84,11 @@ def test_tracks_from_another_model_are_called_out():
     rng = np.random.default_rng(3)
     other = [_track(ko.Aero(spin_decay_s=0.5), k, rng, 0.005) for k in KICKS]
     bad = _fit.fit(other, ko.Aero(), noise_m=0.005)
+    # New tracks, noise and starting model of the same shapes: the minimiser's one compiled
+    # program serves them (no second trace).
+    programs = _fit._minimise_lm._cached._cache_size()
+    _fit.fit(other[::-1], ko.Aero(cd_scale=1.1), noise_m=0.01)
+    assert _fit._minimise_lm._cached._cache_size() == programs
     assert bad.chi2_per_dof > 2.0 and bad.runs_z < -3.1
     assert "does not describe" in verdict(bad, True)
 

@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -89,14 +90,21 @@ def test_grid_points_are_the_simulated_kicks():
     assert {int(c) for c in result.outputs["outcome"]} >= {0, 4}  # goals and short kicks
 
 
-def test_a_horizon_changes_nothing_but_the_work():
+def test_a_horizon_changes_nothing_but_the_work(monkeypatch):
     grid = _grid()
     full = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
+    # The horizon's program compiles once, whatever the kick and the axes' values.
+    counted = eqx.debug.assert_max_traces(_sweep._evaluate, max_traces=1)
+    monkeypatch.setattr(_sweep, "_evaluate", counted)
     cut = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128,
                 horizon_s=0.6)
     assert cut.horizon_s == 0.6 and 0 < cut.reruns < grid.size
     for k in _sweep.OUTPUTS:
         np.testing.assert_array_equal(cut.outputs[k], full.outputs[k])
+    other = GridSampler(grid.names, tuple(a + 0.5 for a in grid.axes))
+    sweep(other, other.size, KICK._replace(elevation_rad=jnp.asarray(0.2)), SCENARIO,
+          integrator=STEP, chunk_size=128, horizon_s=0.6)
+    assert eqx.debug.get_num_traces(counted) == 1
 
 
 def test_shards_and_merge_rebuild_the_whole_sweep():
