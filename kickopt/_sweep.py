@@ -35,6 +35,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int
 
+from . import _programs
 from ._flight import Flight, default_model, simulate_unjitted
 from ._integrate import RK4
 from ._kick import Kick
@@ -223,8 +224,7 @@ def _evaluate(indices, sampler, kick, model, scenario, integrator):
     return jax.tree.map(lambda a: a.reshape(-1), out), values
 
 
-@eqx.filter_jit
-def _chunk(indices, sampler, kick, model, scenario, integrator, mesh):
+def _chunk_unjitted(indices, sampler, kick, model, scenario, integrator, mesh):
     def body(indices):
         return _evaluate(indices, sampler, kick, model, scenario, integrator)
 
@@ -236,6 +236,17 @@ def _chunk(indices, sampler, kick, model, scenario, integrator, mesh):
                          out_specs=PartitionSpec("d"), check_vma=False)(indices)
 
 
+_chunk_jitted = eqx.filter_jit(_chunk_unjitted)
+
+
+def _chunk(indices, sampler, kick, model, scenario, integrator, mesh):
+    # In the CLI, one process: an exported program on disk (a warm run does not trace it).
+    if _programs.enabled() and jax.process_count() == 1:
+        return _programs.call("sweep-chunk", _chunk_unjitted, indices, sampler, kick, model,
+                              scenario, integrator, mesh)
+    return _chunk_jitted(indices, sampler, kick, model, scenario, integrator, mesh)
+
+
 def _placed(indices: np.ndarray, mesh: Mesh):
     """The index array as one global array sharded over the mesh; under jax.distributed
     each process supplies only its own devices' parts."""
@@ -243,9 +254,11 @@ def _placed(indices: np.ndarray, mesh: Mesh):
     return jax.make_array_from_callback(indices.shape, sharding, lambda where: indices[where])
 
 
-@eqx.filter_jit
-def _pilot(indices, sampler, kick, model, scenario, integrator):
+def _pilot_unjitted(indices, sampler, kick, model, scenario, integrator):
     return _evaluate(indices, sampler, kick, model, scenario, integrator)[0]
+
+
+_pilot = eqx.filter_jit(_pilot_unjitted)
 
 
 def _pilot_indices(size: int) -> np.ndarray:
@@ -266,20 +279,29 @@ def crossing_error(reference: dict, trial: dict) -> float:
 
 def _compile_pilots(steps, idx, sampler, low, t_max_s):
     # The programs differ only in the (static) step: compile them side by side (XLA
-    # releases the GIL while it compiles).
+    # releases the GIL while it compiles). In the CLI (kickopt._programs enabled) they are
+    # exported programs on disk: a warm run neither traces nor compiles them.
+    integrators = [RK4(step_s=step, t_max_s=t_max_s) for step in steps]
+    if _programs.enabled():
+        for integrator in integrators:
+            _programs.prefetch("sweep-pilot", _pilot_unjitted, idx, sampler, *low, integrator)
+        return [(None, integrator) for integrator in integrators]
     import concurrent.futures
 
-    def one(step):
-        integrator = RK4(step_s=step, t_max_s=t_max_s)
+    def one(integrator):
         return _pilot.lower(idx, sampler, *low, integrator).compile(), integrator
 
     with concurrent.futures.ThreadPoolExecutor(len(steps)) as pool:
-        return list(pool.map(one, steps))
+        return list(pool.map(one, integrators))
 
 
 def _run_pilot(program, idx, sampler, low) -> dict:
     compiled, integrator = program
-    return {k: np.asarray(v) for k, v in compiled(idx, sampler, *low, integrator).items()}
+    if compiled is None:
+        out = _programs.call("sweep-pilot", _pilot_unjitted, idx, sampler, *low, integrator)
+    else:
+        out = compiled(idx, sampler, *low, integrator)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 class Choice(NamedTuple):

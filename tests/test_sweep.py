@@ -331,6 +331,28 @@ def test_cli_shards_merge_into_the_full_sweep(capsys, tmp_path):
     assert code == 2 and "missing" in err and len(err.strip().splitlines()) == 1
 
 
+def test_cli_sweep_through_the_on_disk_program_cache(capsys, tmp_path, monkeypatch):
+    # The CLI's exported-program cache on (kickopt._programs): the first run exports the
+    # sweep's program, the second loads it without tracing; both give the library's numbers.
+    monkeypatch.setenv("KICKOPT_NO_CACHE", "0")
+    monkeypatch.setenv("KICKOPT_CACHE_DIR", str(tmp_path / "cache"))
+    grid = _grid()
+    expected = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
+    try:
+        for run_index in range(2):
+            out = tmp_path / f"s{run_index}.npz"
+            code, _, err = run(capsys, "sweep", *CLI_GRID, "--out", str(out))
+            assert code == 0, err
+            arrays = np.load(out)
+            for k in _sweep.OUTPUTS:
+                np.testing.assert_array_equal(arrays[k].ravel(), expected.outputs[k])
+        assert list((tmp_path / "cache" / "exported").glob("sweep-chunk-*.bin"))
+    finally:
+        from kickopt import _programs
+
+        _programs.enable(None)
+
+
 def test_interrupted_sweep_leaves_no_file(capsys, tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         kwargs["progress"] = None
