@@ -29,6 +29,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, Float
 
+from . import _programs
 from ._kick import TWO_PI, Kick, launch_state
 from ._models import AbstractModel, Aero, GoffCarreDrag, SaturatingLift
 from ._parameters import apply
@@ -299,8 +300,7 @@ def _finish(u, problem: _Problem):
     return theta, shared, coef, coef_jac
 
 
-@eqx.filter_jit
-def _minimise_lm(u0, problem: _Problem, max_iterations: int):
+def _minimise_lm_unjitted(u0, problem: _Problem, max_iterations: int):
     """Levenberg-Marquardt on the weighted residuals, in one ``lax.while_loop``.
 
     Each trial point's residuals and Jacobian come from one forward-mode pass
@@ -341,6 +341,9 @@ def _minimise_lm(u0, problem: _Problem, max_iterations: int):
             jnp.asarray(0), jnp.asarray(False), jnp.asarray(jnp.inf, u0.dtype))
     u, r, jac, _, _, iterations, done, gnorm = jax.lax.while_loop(cond, step, init)
     return (u, iterations, done, r, jac), _finish(u, problem)
+
+
+_minimise_lm = eqx.filter_jit(_minimise_lm_unjitted)
 
 
 @eqx.filter_jit
@@ -547,8 +550,11 @@ def fit(
         raise ValueError(f"method {method!r}: choose from {', '.join(METHODS)}")
     u0 = arr(np.zeros(num_free))
     if method == "lm":
-        (u, iterations, done, r, jac), finish = _minimise_lm(u0, problem,
-                                                             max_iterations or LM_ITERATIONS)
+        args = (u0, problem, max_iterations or LM_ITERATIONS)
+        # In the CLI an exported program on disk: a warm fit neither traces nor compiles.
+        (u, iterations, done, r, jac), finish = (
+            _programs.call("fit-lm", _minimise_lm_unjitted, *args) if _programs.enabled()
+            else _minimise_lm(*args))
         converged = bool(done)
     else:
         (u, iterations, gnorm, r, jac), finish = _minimise(u0, problem,

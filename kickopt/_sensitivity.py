@@ -23,7 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._flight import default_model, simulate, simulate_unjitted
+from . import _programs
+from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import Kick
 from ._models import AbstractModel, Aero
@@ -66,14 +67,32 @@ def _outputs(flight):
                       flight.crossing_t_s, flight.margin_m])
 
 
-@eqx.filter_jit
-def _jacobian(user_values, kick, model, scenario, integrator, names):
+def _jacobian_unjitted(user_values, kick, model, scenario, integrator, names):
     def f(v):
         k, m = apply(kick, model, names, v)
         out = _outputs(simulate_unjitted(k, scenario, m, integrator))
         return out, out
 
     return jax.jacfwd(f, has_aux=True)(user_values)
+
+
+_jacobian = eqx.filter_jit(_jacobian_unjitted)
+
+
+def _run(name, unjitted, jitted, *args):
+    # In the CLI (kickopt._programs enabled) an exported program on disk: a warm call
+    # neither traces nor compiles it.
+    if _programs.enabled():
+        return _programs.call(name, unjitted, *args)
+    return jitted(*args)
+
+
+def _flight(kick, scenario, model, integrator):
+    return _run("sensitivity-flight", simulate_unjitted, _simulate_jitted, kick, scenario,
+                model, integrator)
+
+
+_simulate_jitted = eqx.filter_jit(simulate_unjitted)
 
 
 def truncated(integrator: AbstractIntegrator, needed_s: float) -> AbstractIntegrator:
@@ -117,15 +136,16 @@ def jacobian(
     names = tuple(default_parameters(model) if names is None else names)
     check_names(names, model)
     kick = Kick(*(jnp.asarray(v, dtype=float) for v in kick))
-    flight = simulate(kick, scenario, model, integrator)
+    flight = _flight(kick, scenario, model, integrator)
     needed = float(flight.crossing_t_s) if bool(flight.crossed) else float(flight.end_t_s)
     values = jax.device_put(np.asarray(parameter_values(kick, model, names), float))
-    jac, out = _jacobian(values, kick, model, scenario, truncated(integrator, needed), names)
+    jac, out = _run("sensitivity-jacobian", _jacobian_unjitted, _jacobian, values, kick, model,
+                    scenario, truncated(integrator, needed), names)
     return np.asarray(out), np.asarray(jac)
 
 
-@eqx.filter_jit
-def _tolerance_search(user_values, spans, lo, hi, kick, model, scenario, integrator, names):
+def _tolerance_search_unjitted(user_values, spans, lo, hi, kick, model, scenario, integrator,
+                               names):
     """Brackets, then bisects, the first change of outcome along each parameter, down and up.
 
     One ``lax.while_loop`` whose every iteration simulates one kick per lane (lane 2i moves
@@ -175,6 +195,9 @@ def _tolerance_search(user_values, spans, lo, hi, kick, model, scenario, integra
     return base, found, inner, outer, outer_code
 
 
+_tolerance_search = eqx.filter_jit(_tolerance_search_unjitted)
+
+
 def tolerances(
     kick: Kick,
     scenario: Scenario,
@@ -209,8 +232,9 @@ def tolerances(
     kick = Kick(*(jnp.asarray(v, dtype=float) for v in kick))
     values = np.asarray(parameter_values(kick, model, names), float)
     arr = lambda v: jax.device_put(np.asarray(v, float))  # noqa: E731
-    _, found, inner, outer, outer_code = _tolerance_search(
-        arr(values), arr([spans[n] for n in names]), arr([PARAMETERS[n].lo for n in names]),
+    _, found, inner, outer, outer_code = _run(
+        "sensitivity-tolerances", _tolerance_search_unjitted, _tolerance_search, arr(values),
+        arr([spans[n] for n in names]), arr([PARAMETERS[n].lo for n in names]),
         arr([PARAMETERS[n].hi for n in names]), kick, model, scenario, integrator, names)
     found, inner, outer, outer_code = (np.asarray(a) for a in (found, inner, outer, outer_code))
     out = {}
@@ -284,7 +308,7 @@ def sensitivity(
     key = np.where(np.isfinite(effect), effect, margin_effect)
     rank = np.argsort(-key, kind="stable")
     tol = tolerances(kick, scenario, model, integrator, names, spans)
-    flight = simulate(kick, scenario, model, integrator)
+    flight = _flight(kick, scenario, model, integrator)
     return Sensitivity(names, np.asarray(parameter_values(kick, model, names)), outputs, jac,
                        Outcome(int(flight.outcome)).label, noise_scale, effect, margin_effect,
                        rank, tol)
