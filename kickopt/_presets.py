@@ -50,25 +50,33 @@ class Preset(NamedTuple):
     goal: Goal
     pitch_width_m: float
     penalty_marks_m: tuple[float, ...]
+    max_pitch_length_m: float = 120.0
+    max_pitch_width_m: float = 90.0
 
 
 # Laws of the Game (IFAB 2024/25), Law 1 and Law 2: circumference 68-70 cm -> r = 0.110 m,
-# mass 410-450 g -> 0.430 kg; goal 7.32 x 2.44 m, lines at most 12 cm; penalty mark 11 m.
+# mass 410-450 g -> 0.430 kg; goal 7.32 x 2.44 m, lines at most 12 cm; penalty mark 11 m;
+# the pitch at most 120 m long and 90 m wide.
 FOOTBALL = Preset(
     name="football",
     ball=Ball(radius_m=0.110, mass_kg=0.430),
     goal=Goal(width_m=7.32, height_m=2.44, line_width_m=0.12),
     pitch_width_m=68.0,
     penalty_marks_m=(11.0,),
+    max_pitch_length_m=120.0,
+    max_pitch_width_m=90.0,
 )
 # FIFA Futsal Laws of the Game 2023/24, Laws 1 and 2: circumference 62-64 cm -> r = 0.100 m,
-# mass 400-440 g -> 0.420 kg; goal 3 x 2 m, lines 8 cm; penalty mark 6 m, second mark 10 m.
+# mass 400-440 g -> 0.420 kg; goal 3 x 2 m, lines 8 cm; penalty mark 6 m, second mark 10 m;
+# the pitch at most 42 m long and 25 m wide.
 FUTSAL = Preset(
     name="futsal",
     ball=Ball(radius_m=0.100, mass_kg=0.420),
     goal=Goal(width_m=3.00, height_m=2.00, line_width_m=0.08),
     pitch_width_m=20.0,
     penalty_marks_m=(6.0, 10.0),
+    max_pitch_length_m=42.0,
+    max_pitch_width_m=25.0,
 )
 PRESETS: dict[str, Preset] = {p.name: p for p in (FOOTBALL, FUTSAL)}
 

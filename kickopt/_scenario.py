@@ -70,6 +70,10 @@ class Scenario(eqx.Module):
         return jnp.stack(rows)
 
 
+# A ball held or bouncing before the kick (a volley, a drop kick) is under a few metres up.
+BALL_HEIGHT_MAX_M = 10.0
+
+
 def _position(preset: Preset, position_m) -> list[float]:
     x, y, *rest = (float(v) for v in position_m)
     z = rest[0] if rest else preset.ball.radius_m
@@ -77,6 +81,13 @@ def _position(preset: Preset, position_m) -> list[float]:
         raise ValueError(f"ball position {position_m} is not finite")
     if y >= 0.0:
         raise ValueError(f"ball position y = {y} m must be on the pitch (y < 0)")
+    # Law 1's largest pitch: a ball beyond it is no kick the tool can judge.
+    half, length = 0.5 * preset.max_pitch_width_m, preset.max_pitch_length_m
+    if abs(x) > half or y < -length:
+        raise ValueError(f"ball position ({x:g}, {y:g}) m is off the largest {preset.name} "
+                         f"pitch Law 1 allows (|x| <= {half:g} m, y >= -{length:g} m)")
+    if z > BALL_HEIGHT_MAX_M:
+        raise ValueError(f"ball centre height z = {z:g} m is above {BALL_HEIGHT_MAX_M:g} m")
     if z < preset.ball.radius_m - 1e-12:
         raise ValueError(
             f"ball centre height z = {z} m is below the ball radius {preset.ball.radius_m} m"
@@ -130,10 +141,12 @@ def corner(
     if side not in ("left", "right"):
         raise ValueError(f"corner side {side!r}: valid sides are left, right")
     width = preset.pitch_width_m if pitch_width_m is None else float(pitch_width_m)
-    if not (math.isfinite(width) and preset.goal.width_m + 2.0 < width <= 120.0):
-        raise ValueError(
-            f"pitch width {width} m outside {preset.goal.width_m + 2.0:g} to 120 m"
-        )
+    # Law 1 sets the width within limits (football 45-90 m, futsal 16-25 m); narrower
+    # practice pitches are allowed down to the goal and a metre either side.
+    if not (math.isfinite(width) and preset.goal.width_m + 2.0 < width
+            <= preset.max_pitch_width_m):
+        raise ValueError(f"pitch width {width:g} m outside {preset.goal.width_m + 2.0:g} to "
+                         f"{preset.max_pitch_width_m:g} m (Law 1's widest {preset.name} pitch)")
     if not 0.0 < offset_m < 1.0:
         raise ValueError(f"corner offset {offset_m} m outside the 1 m arc (0 to 1 m)")
     sign = -1.0 if side == "left" else 1.0

@@ -98,6 +98,11 @@ def test_seed_corner_output_flags_the_implied_radius(capsys):
         (["--plot", "/proc/kickopt.png"], "cannot write"),
         (["--scenario", "x" * 500], "--scenario"),
         (["--from", "-5," + "9" * 500], "--from"),
+        (["--from=1e9,-20"], "|x| <= 45 m"),
+        (["--from=0,-130"], "y >= -120 m"),
+        (["--scenario", "futsal-penalty", "--from=13,-6"], "|x| <= 12.5 m"),
+        (["--from=0,-20,50"], "above 10 m"),
+        (["--scenario", "corner", "--pitch-width", "95"], "to 90 m"),
     ],
 )
 def test_bad_input_is_one_line_with_exit_2(capsys, argv, flag):
@@ -114,6 +119,15 @@ def test_bad_input_through_argparse_exits_2(capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--speed" in err
+
+
+@pytest.mark.parametrize("command", ["solve", "sweep"])
+def test_a_negative_seed_is_bad_input(capsys, command):
+    with pytest.raises(SystemExit) as info:
+        main([command, "--seed", "-3"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "[0, 4294967295]" in err
 
 
 def test_console_script_end_to_end(tmp_path):

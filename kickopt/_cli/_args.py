@@ -96,6 +96,15 @@ def integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {quote(text)}") from None
 
 
+def seed(text: str) -> int:
+    """An argparse type: a random seed, a whole number in [0, 2**32)."""
+    value = integer(text)
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number in [0, 4294967295], got "
+                                         f"{quote(text)}")
+    return value
+
+
 def check_range(flag: str, value: float, lo: float, hi: float, *, open_lo=False, open_hi=False,
                 unit: str = "") -> None:
     """Raise a one-line :class:`CliError` when ``value`` is outside ``lo..hi``."""

@@ -22,6 +22,7 @@ from ._args import (
     finite,
     integer,
     quote,
+    seed,
 )
 
 EXIT_UNREACHABLE = EXIT_NOT_A_GOAL
@@ -86,7 +87,7 @@ def register(sub) -> None:
     p.add_argument("--clearance", type=finite, default=0.05, metavar="M",
                    help="inset of named corners and the gap over a wall, m")
     p.add_argument("--starts", type=integer, default=8, help="multi-start batch size, 1-64")
-    p.add_argument("--seed", type=integer, default=0, help="Monte Carlo seed")
+    p.add_argument("--seed", type=seed, default=0, help="Monte Carlo seed")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="save top and side views and the goal mouth")

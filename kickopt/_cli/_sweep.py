@@ -18,6 +18,7 @@ from ._args import (
     finite,
     integer,
     quote,
+    seed,
 )
 
 # kickopt._parameters.PARAMETERS' names, spelled out so that building the parser imports no JAX.
@@ -118,7 +119,7 @@ def register(sub) -> None:
                         "elevation=1,azimuth=1,spin=1")
     p.add_argument("--samples", type=integer, default=100_000, metavar="N",
                    help="Monte Carlo samples")
-    p.add_argument("--seed", type=integer, default=0, help="Monte Carlo seed")
+    p.add_argument("--seed", type=seed, default=0, help="Monte Carlo seed")
     p.add_argument("--study", choices=STUDIES, default=None,
                    help="penalty-window: seed 001's elevation window into the 1.70-1.85 m "
                         "band from the futsal penalty mark, against speed, with and without "
