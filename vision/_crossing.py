@@ -36,6 +36,9 @@ from ._track import Track, kinematic_fit, kinematic_fit_free
 SYSTEMATIC_SIGMA_M = 0.002
 # Unmodelled acceleration when the path is followed beyond its observations, m/s^2.
 MODEL_ACCEL_SIGMA_MPS2 = 3.0
+# One camera's systematic depth-scale error in the air (the ball's size is biased by up to
+# 15 % by shading and compression, measured on rendered clips: benchmarks/README.md).
+LONE_SCALE_SIGMA = 0.15
 
 
 @dataclass
@@ -190,8 +193,34 @@ class SegmentFitter:
         _, rolling, r = best
         t_first = min(o.t_s for o in window) - t_ref
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
-        return assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
-                      t_last - t_ref, np.array(sig))
+        fit = assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
+                     t_last - t_ref, np.array(sig))
+        if use_size and not rolling:
+            fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))])
+        return fit
+
+    def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera) -> SegmentFit:
+        """Add what one camera cannot see to a lone camera's margin: the scale of the path
+        along its rays. The ball's size fixes it only to its systematic bias (shading and
+        compression, up to 15 %: benchmarks/README.md), and gravity's curvature only as well
+        as a vertical Magnus force is known; a path scaled about the camera by that much
+        projects to the same image points. The margin's spread over that scale range is
+        added to its uncertainty (a ball it could put outside the posts is no certain goal,
+        nor one it could put inside them a certain miss)."""
+        if fit.path_m is None or len(fit.path_m) == 0:
+            return fit
+        c = camera.centre_m
+        spread = 0.0
+        for scale in (1.0 - LONE_SCALE_SIGMA, 1.0 + LONE_SCALE_SIGMA):
+            scaled = c + scale * (fit.path_m - c)
+            spread = max(spread, abs(float(np.max(self.goal.box_depth_m(scaled)))
+                                     - fit.margin_m))
+        fit.margin_sigma_m = math.sqrt(fit.margin_sigma_m**2 + spread**2)
+        if fit.crossing_m is not None and fit.crossing_sigma_m is not None:
+            d = (fit.crossing_m - c) * LONE_SCALE_SIGMA
+            fit.crossing_sigma_m = (math.hypot(fit.crossing_sigma_m[0], d[0]),
+                                    math.hypot(fit.crossing_sigma_m[1], d[2]))
+        return fit
 
 
     def _lone_camera_depths(self, points, camera: Camera, rolling: bool):

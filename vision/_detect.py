@@ -213,9 +213,22 @@ class BallDetector:
         self._refresh(row0, row1)
 
     def _visible_edges(self, frame: Frame, contour: np.ndarray, gx0: int, gy0: int,
-                       x0: int, y0: int, t_y: float, t_c: float) -> np.ndarray | None:
-        """Which outline points are the ball's true edge: the ball's colour just inside
-        differs from the background just outside (else the ball may go on unseen)."""
+                       x0: int, y0: int, t_y: float, t_c: float):
+        """Which outline points are the ball's true edge, and where that edge is.
+
+        A point is the edge when the ball's colour just inside differs from the background
+        just outside, and the outside is background indeed (else the ball may go on unseen,
+        a shaded side a little less bright than the threshold). The outline of a thresholded
+        blob lies inside a blurred edge by an amount that depends on the contrast; the edge
+        itself is where the frame is half way from the background to the ball (a symmetric
+        blur of a step, whatever its width, and whatever the colours: the difference from
+        the background is linear in the mix). Each reliable point is moved there along its
+        normal.
+
+        Returns:
+            ``(reliable, edge)``: a mask over the points and the edge points (box
+            coordinates, as ``contour``), or None with fewer than 12 points.
+        """
         pts = contour.reshape(-1, 2).astype(np.float64)
         n = len(pts)
         if n < 12:
@@ -230,24 +243,49 @@ class BallDetector:
             normal = -normal
         gx = pts[:, 0] + gx0
         gy = pts[:, 1] + gy0
-        xin, yin = gx - 1.5 * normal[:, 0], gy - 1.5 * normal[:, 1]
-        xout, yout = gx + 2.5 * normal[:, 0], gy + 2.5 * normal[:, 1]
-        ball_y = _sample(frame.y, xin, yin)
-        bg_y = _sample(self._bg8[0], xout, yout)
-        ball_u = _sample(frame.u, xin / 2 - 0.25, yin / 2 - 0.25)
-        ball_v = _sample(frame.v, xin / 2 - 0.25, yin / 2 - 0.25)
-        bg_u = _sample(self._bg8[1], xout / 2 - 0.25, yout / 2 - 0.25)
-        bg_v = _sample(self._bg8[2], xout / 2 - 0.25, yout / 2 - 0.25)
-        contrast = np.maximum(np.abs(ball_y - bg_y) / t_y,
-                              (np.abs(ball_u - bg_u) + np.abs(ball_v - bg_v)) / t_c)
-        # And the outside is background indeed, not the ball going on a little less bright
-        # (its shaded side) than the threshold.
-        out_y = _sample(frame.y, xout, yout)
-        out_u = _sample(frame.u, xout / 2 - 0.25, yout / 2 - 0.25)
-        out_v = _sample(frame.v, xout / 2 - 0.25, yout / 2 - 0.25)
-        residue = np.maximum(np.abs(out_y - bg_y) / t_y,
-                             (np.abs(out_u - bg_u) + np.abs(out_v - bg_v)) / t_c)
-        return (contrast > 2.0) & (residue < 0.5)
+        # Profiles along the normals: the frame's difference from the background (luma and
+        # chroma, grey levels) from 4 px inside the outline to 4 px outside.
+        offsets = np.arange(-4.0, 4.01, 0.5)
+        xs = (gx[:, None] + offsets[None, :] * normal[:, 0:1]).ravel()
+        ys = (gy[:, None] + offsets[None, :] * normal[:, 1:2]).ravel()
+        xh, yh = xs / 2 - 0.25, ys / 2 - 0.25
+        bg = self._bg8
+        dy = _sample(frame.y, xs, ys) - _sample(bg[0], xs, ys)
+        du = _sample(frame.u, xh, yh) - _sample(bg[1], xh, yh)
+        dv = _sample(frame.v, xh, yh) - _sample(bg[2], xh, yh)
+        shape = (n, len(offsets))
+        dy, du, dv = dy.reshape(shape), du.reshape(shape), dv.reshape(shape)
+        i_in = int(np.argmin(np.abs(offsets + 1.5)))
+        i_out = int(np.argmin(np.abs(offsets - 2.5)))
+        # The ball just inside against the background just outside (as the threshold sees
+        # them), and what is just outside against the background there.
+        ball_y, ball_u, ball_v = (dy[:, i_in], du[:, i_in], dv[:, i_in])
+        contrast = np.maximum(np.abs(ball_y) / t_y, (np.abs(ball_u) + np.abs(ball_v)) / t_c)
+        residue = np.maximum(np.abs(dy[:, i_out]) / t_y,
+                             (np.abs(du[:, i_out]) + np.abs(dv[:, i_out])) / t_c)
+        reliable = (contrast > 2.0) & (residue < 0.5)
+        # The half-way point of each profile, from the inside level (the strongest of the
+        # first 2.5 px inside the outline, so that shading further in does not count).
+        level = np.sqrt(dy * dy + du * du + dv * dv)
+        inner = (offsets >= -2.5) & (offsets <= 0.0)
+        peak = level[:, inner].max(axis=1)
+        half = 0.5 * peak[:, None]
+        above = level >= half
+        # The outermost sample above half the peak, from the inside on (no gap allowed
+        # after the last: the profile must fall and stay down).
+        last = len(offsets) - 1 - np.argmax(above[:, ::-1], axis=1)
+        ok = (last < len(offsets) - 1) & (peak > 0.0)
+        j = np.clip(last, 0, len(offsets) - 2)
+        rows = np.arange(n)
+        a, b = level[rows, j], level[rows, j + 1]
+        frac = np.clip((a - half[:, 0]) / np.maximum(a - b, 1e-6), 0.0, 1.0)
+        shift = offsets[j] + frac * (offsets[1] - offsets[0])
+        # A profile that never falls within the window, or falls far from the outline, is
+        # not a clean edge.
+        ok &= np.abs(shift) < 3.0
+        reliable &= ok
+        edge = pts + np.where(ok, shift, 0.0)[:, None] * normal
+        return reliable, edge
 
     # ---------------------------------------------------------------------------- search
 
@@ -409,6 +447,8 @@ class BallDetector:
         area = float(cv2.countNonZero(filled))
         if area < 4:
             return None
+        if _is_ghost(frame, self._bg8, filled, x0 + bx0, y0 + by0):
+            return None
         # Sub-pixel weights: a soft ramp of the score at the edge, 1 inside.
         soft = cv2.convertScaleAbs(sc_box, alpha=255.0 / t2, beta=-127.5)
         grown = cv2.dilate(filled, _KERNEL3)
@@ -471,11 +511,13 @@ class BallDetector:
             # At most 64 outline points: enough for a disc, and cheap.
             stride = max(1, len(pts) // 64)
             outline = contour[::stride]
-            reliable = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c)
-            if reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
-                fit = enclosing_fit(pts[::stride][reliable], (mu_x, mu_y), angle, length,
+            found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c)
+            reliable, edge = found if found is not None else (None, None)
+            if reliable is not None and reliable.sum() >= 10:
+                # The located edge itself, not pixel centres inside it (no inward offset).
+                fit = enclosing_fit(edge[reliable], (mu_x, mu_y), angle, length,
                                     expected_radius_px, 0.04 * expected_radius_px + 0.3,
-                                    robust="tukey", iterations=4)
+                                    robust="tukey", iterations=4, inward_px=0.0)
                 if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
                     shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
                     cx, cy, length = fit[0], fit[1], fit[2]
@@ -494,6 +536,36 @@ class BallDetector:
         return Blob(u=gx0 + cx, v=gy0 + cy, radius_px=radius, length_px=length,
                     angle_rad=angle, area_px=area, fill=fill, contrast=contrast,
                     clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
+
+
+def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
+              gy0: int) -> bool:
+    """Whether a blob is the background's ghost of a ball that has left (a ball at rest when
+    the background was taken, or one frozen into it): there the frame matches its own
+    surroundings and the background does not. A real ball differs from what is round it in
+    the frame itself, whatever the background holds."""
+    h, w = filled.shape
+    if gy0 < 0 or gx0 < 0 or gy0 + h > frame.y.shape[0] or gx0 + w > frame.y.shape[1]:
+        return False
+    ring = cv2.subtract(cv2.dilate(filled, _KERNEL5), cv2.dilate(filled, _KERNEL3))
+    if cv2.countNonZero(ring) < 8:
+        return False
+    fy, by_ = frame.y[gy0:gy0 + h, gx0:gx0 + w], bg8[0][gy0:gy0 + h, gx0:gx0 + w]
+    hy, hx = gy0 // 2, gx0 // 2
+    half = (slice(hy, hy + (h + 1) // 2), slice(hx, hx + (w + 1) // 2))
+
+    def full(plane):
+        return cv2.resize(plane[half], (w, h), interpolation=cv2.INTER_NEAREST)
+
+    planes_f = (fy, full(frame.u), full(frame.v))
+    planes_b = (by_, full(bg8[1]), full(bg8[2]))
+
+    def contrast(planes):
+        d = [cv2.mean(p, mask=filled)[0] - cv2.mean(p, mask=ring)[0] for p in planes]
+        return math.sqrt(sum(v * v for v in d))
+
+    in_bg = contrast(planes_b)
+    return in_bg > 20.0 and contrast(planes_f) < 0.35 * in_bg
 
 
 def _sample(plane: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -530,7 +602,8 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
 
 
 def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radius: float,
-                  radius_sigma: float, iterations: int = 6, robust: str = "asym"):
+                  radius_sigma: float, iterations: int = 6, robust: str = "asym",
+                  inward_px: float = 0.5):
     """Fit a disc swept along ``angle`` (a blurred ball) to a blob's outline, from outside.
 
     The outline of a shaded ball is exact on its lit side and cut short on its dark side (and
@@ -549,6 +622,8 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         radius_sigma: how far the radius may stray, px.
         iterations: Gauss-Newton iterations at most.
         robust: ``"asym"`` or ``"tukey"``.
+        inward_px: how far inside the edge the points lie (0.5 for outline pixel centres,
+            0 for located edge points), px.
 
     Returns:
         ``(u, v, length, radius)`` or None when the fit fails.
@@ -558,7 +633,7 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     h = 0.5 * length
     r = radius
     # Outline pixel centres lie about half a pixel inside the edge.
-    inward = 0.5
+    inward = inward_px
     for _ in range(iterations):
         rel = points - np.array([cx, cy])
         a = rel @ d
