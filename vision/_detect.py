@@ -226,8 +226,9 @@ class BallDetector:
         normal.
 
         Returns:
-            ``(reliable, edge)``: a mask over the points and the edge points (box
-            coordinates, as ``contour``), or None with fewer than 12 points.
+            ``(reliable, located, edge)``: masks over the points (the edge is there; and
+            located too) and the edge points (box coordinates, as ``contour``), or None
+            with fewer than 12 points.
         """
         pts = contour.reshape(-1, 2).astype(np.float64)
         n = len(pts)
@@ -250,17 +251,20 @@ class BallDetector:
         ys = (gy[:, None] + offsets[None, :] * normal[:, 1:2]).ravel()
         xh, yh = xs / 2 - 0.25, ys / 2 - 0.25
         bg = self._bg8
-        dy = _sample(frame.y, xs, ys) - _sample(bg[0], xs, ys)
-        du = _sample(frame.u, xh, yh) - _sample(bg[1], xh, yh)
-        dv = _sample(frame.v, xh, yh) - _sample(bg[2], xh, yh)
         shape = (n, len(offsets))
-        dy, du, dv = dy.reshape(shape), du.reshape(shape), dv.reshape(shape)
+        fy, fu, fv = (_sample(frame.y, xs, ys).reshape(shape),
+                      _sample(frame.u, xh, yh).reshape(shape),
+                      _sample(frame.v, xh, yh).reshape(shape))
+        by, bu, bv = (_sample(bg[0], xs, ys).reshape(shape), _sample(bg[1], xh, yh).reshape(shape),
+                      _sample(bg[2], xh, yh).reshape(shape))
+        dy, du, dv = fy - by, fu - bu, fv - bv
         i_in = int(np.argmin(np.abs(offsets + 1.5)))
         i_out = int(np.argmin(np.abs(offsets - 2.5)))
-        # The ball just inside against the background just outside (as the threshold sees
-        # them), and what is just outside against the background there.
-        ball_y, ball_u, ball_v = (dy[:, i_in], du[:, i_in], dv[:, i_in])
-        contrast = np.maximum(np.abs(ball_y) / t_y, (np.abs(ball_u) + np.abs(ball_v)) / t_c)
+        # The ball just inside against the background just outside, and what is just
+        # outside against the background there.
+        contrast = np.maximum(np.abs(fy[:, i_in] - by[:, i_out]) / t_y,
+                              (np.abs(fu[:, i_in] - bu[:, i_out])
+                               + np.abs(fv[:, i_in] - bv[:, i_out])) / t_c)
         residue = np.maximum(np.abs(dy[:, i_out]) / t_y,
                              (np.abs(du[:, i_out]) + np.abs(dv[:, i_out])) / t_c)
         reliable = (contrast > 2.0) & (residue < 0.5)
@@ -283,9 +287,8 @@ class BallDetector:
         # A profile that never falls within the window, or falls far from the outline, is
         # not a clean edge.
         ok &= np.abs(shift) < 3.0
-        reliable &= ok
         edge = pts + np.where(ok, shift, 0.0)[:, None] * normal
-        return reliable, edge
+        return reliable, reliable & ok, edge
 
     # ---------------------------------------------------------------------------- search
 
@@ -512,18 +515,26 @@ class BallDetector:
             stride = max(1, len(pts) // 64)
             outline = contour[::stride]
             found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c)
-            reliable, edge = found if found is not None else (None, None)
-            if reliable is not None and reliable.sum() >= 10:
-                # The located edge itself, not pixel centres inside it (no inward offset).
-                fit = enclosing_fit(edge[reliable], (mu_x, mu_y), angle, length,
-                                    expected_radius_px, 0.04 * expected_radius_px + 0.3,
+            reliable, located, edge = found if found is not None else (None, None, None)
+            # The edge is located on profiles 4 px either side of the outline: a ball of
+            # fewer than 8 px in radius has no clean profile that long (its far side is in
+            # it), and keeps the outline itself, half a pixel inside the edge.
+            if expected_radius_px >= 8.0 and located is not None and located.sum() >= 10:
+                fit = enclosing_fit(edge[located], (mu_x, mu_y), angle, length,
+                                    expected_radius_px, 0.02 * expected_radius_px + 0.2,
                                     robust="tukey", iterations=4, inward_px=0.0)
-                if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
-                    shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
-                    cx, cy, length = fit[0], fit[1], fit[2]
-                    # The edge seen is shorter than the whole outline: less precise.
-                    sigma = (0.5 + 0.02 * length + 0.3 * shift
-                             + 0.5 * (1.0 - reliable.mean()))
+                reliable = located
+            elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
+                fit = enclosing_fit(pts[::stride][reliable], (mu_x, mu_y), angle, length,
+                                    expected_radius_px, 0.04 * expected_radius_px + 0.3,
+                                    robust="tukey", iterations=4)
+            else:
+                fit = None
+            if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
+                shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
+                cx, cy, length = fit[0], fit[1], fit[2]
+                # The edge seen is shorter than the whole outline: less precise.
+                sigma = (0.5 + 0.02 * length + 0.3 * shift + 0.5 * (1.0 - reliable.mean()))
         half = cv2.resize(filled, (max(filled.shape[1] // 2, 1), max(filled.shape[0] // 2, 1)),
                           interpolation=cv2.INTER_NEAREST)
         hy, hx = gy0 // 2, gx0 // 2

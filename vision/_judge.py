@@ -295,6 +295,26 @@ class Judge:
             return self._emit_goal(track, state, fit, frame)
         return []
 
+    def _another_object(self, track: Track, state: _TrackState) -> bool:
+        # Something never seen outside the goal box, seen while the play's ball was too (a
+        # ball that came in from the field, followed at the same time): a second ball in the
+        # net, a head or a hand behind the line. Two objects at once: the play is the other
+        # track's to decide and this one decides nothing. (A track that only starts inside
+        # the goal after the ball's was lost may be that ball: it stays uncertain.)
+        if state.seen_outside or not track.observations:
+            return False
+        t0, t1 = track.observations[0].t_s, track.last.t_s
+        tracks = list(self.tracker.history) + ([self.tracker.ball] if self.tracker.ball
+                                               is not None else [])
+        for other in tracks:
+            o_state = self.states.get(other.id)
+            if (other.id == track.id or o_state is None or not o_state.seen_outside
+                    or not o_state.relevant or not other.observations):
+                continue
+            if other.observations[0].t_s < t1 and other.last.t_s > t0:
+                return True
+        return False
+
     def _heading_in(self, track: Track) -> bool:
         # Still flying or rolling towards the goal, within reach of it.
         kin = track.kinematics(self.goal.ball_radius_m)
@@ -304,7 +324,7 @@ class Judge:
 
     def _finalise(self, track: Track, state: _TrackState, frame: Frame | None,
                   open_play: bool = False) -> list[Decision]:
-        if not state.relevant:
+        if not state.relevant or self._another_object(track, state):
             state.final = Decision(Verdict.NO_GOAL, math.nan, -1, math.nan, math.nan,
                                    math.nan, math.nan, math.nan, track.id)
             return []
