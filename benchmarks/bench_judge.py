@@ -113,16 +113,44 @@ def judge_clip(clip: Path, method: str = "lm"):
     cpu0, main0 = time.process_time(), time.thread_time()
     decisions = []
     instants = 0
+    # Steady state: from the instant the backgrounds are built and blended (the first half
+    # second of video) to the end, as a long live stream runs.
+    settle = int(0.5 * calib.cameras[0].fps)
+    t_settled = None
     for group in synchronised(sources):
         instants += 1
         decisions.extend(judge.feed(group))
+        if instants == settle:
+            t_settled = time.perf_counter()
     decisions.extend(judge.finish())
     wall = time.perf_counter() - start
+    judge.steady_per_s = (math.nan if t_settled is None else
+                          (instants - settle) / max(time.perf_counter() - t_settled, 1e-9))
     judge.cpu_s = time.process_time() - cpu0  # every thread: decoding, judging, fits
     judge.main_cpu_s = time.thread_time() - main0  # the judging thread alone
     for s in sources:
         s.close()
     return decisions, instants, wall, judge
+
+
+def detector_errors(clip: Path, judge) -> dict:
+    """The followed ball's blobs against the rendered truth: centre errors (px) and the ratio
+    of the measured radius to the true one, per blob."""
+    from vision._camera import apparent_radius_px, project
+    from vision._path import BallPath
+
+    path = BallPath.from_csv((clip / "track.csv").read_text())
+    centre, ratio = [], []
+    for track in judge.tracker.history:
+        for o in track.observations:
+            for k, b in o.blobs.items():
+                cam = judge.cameras[k]
+                p = np.asarray(path.position_at(o.frame_times[k]), float).reshape(1, 3)
+                uv = project(cam, p)[0]
+                centre.append(math.hypot(b.u - uv[0], b.v - uv[1]))
+                ratio.append(b.radius_px / float(apparent_radius_px(cam, p, judge.goal
+                                                                    .ball_radius_m)[0]))
+    return {"centre_px": centre, "radius_ratio": ratio}
 
 
 def decode_rate(clip: Path) -> float:
@@ -212,11 +240,13 @@ def main() -> int:
         row = {"group": group, "family": family, "seed": seed, "scene": scene.name,
                "decoys": decoys, "cameras": len(scene.cameras), "fps": scene.cameras[0].fps,
                "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
+               "steady_instants_per_s": judge.steady_per_s,
                "fit_s": judge.fit_seconds, "fits": judge.fits,
                "cpu_ms_per_instant": 1000 * judge.cpu_s / instants,
                "main_cpu_ms_per_instant": 1000 * judge.main_cpu_s / instants,
                "load": os.getloadavg()[0]}
         row.update(score(truth, decisions, scene.cameras[0].fps))
+        row.update(detector_errors(clip, judge))
         if family == "seed-kick":
             row["seed_speed_mps"] = kwargs["speed_mps"]
         rows.append(row)
@@ -271,10 +301,27 @@ def report(rows):
                   f"({max(lat_s) * 1000:.1f} ms)")
         cpu = [r["cpu_ms_per_instant"] for r in rs]
         main_cpu = [r["main_cpu_ms_per_instant"] for r in rs]
+        steady = [r["steady_instants_per_s"] for r in rs
+                  if math.isfinite(r.get("steady_instants_per_s", math.nan))]
+        cams = rs[0]["cameras"]
         print(f"  throughput: median {np.median(rate):.0f} instants/s "
-              f"(each instant one frame per camera), min {min(rate):.0f}; CPU per instant: "
+              f"(each instant one frame per camera), min {min(rate):.0f}; after the first "
+              f"0.5 s (backgrounds built): median "
+              f"{np.median(steady) if steady else math.nan:.0f} instants/s; CPU per instant: "
               f"median {np.median(cpu):.2f} ms in all threads, {np.median(main_cpu):.2f} ms in "
               f"the judging thread (load average {np.median([r['load'] for r in rs]):.1f})")
+        # What the CPU time allows on two idle cores: the judging thread is one core's work,
+        # decoding and the fits' threads share the other.
+        ceiling = min(2000.0 / np.median(cpu), 1000.0 / np.median(main_cpu))
+        print(f"  CPU-bound ceiling on 2 idle cores: {ceiling:.0f} instants/s, i.e. "
+              f"{ceiling:.0f} frames/s for each of the {cams} camera(s)")
+        centre = [v for r in rs for v in r.get("centre_px", [])]
+        ratio = [v for r in rs for v in r.get("radius_ratio", [])]
+        if centre:
+            print(f"  detector, {len(centre)} blobs of the followed ball: centre error median "
+                  f"{np.median(centre):.2f} px, 90th percentile {np.percentile(centre, 90):.2f} "
+                  f"px; measured/true radius median {np.median(ratio):.2f} (10-90 %: "
+                  f"{np.percentile(ratio, 10):.2f}-{np.percentile(ratio, 90):.2f})")
         if group == "seed-30fps":
             signalled = sum(r["verdict"] == "goal" for r in rs)
             goals = sum(r["true_goal"] for r in rs)
