@@ -12,7 +12,14 @@ each scene's seed), judges each clip with ``vision.Judge`` exactly as ``kickopt 
   was decided (video time);
 - throughput: instants per second of the whole pipeline (one frame per camera each), against
   decoding alone (the floor) measured on the same files in the same run;
-- the track fit: Levenberg-Marquardt against optax L-BFGS on the same segments.
+- the track fit: Levenberg-Marquardt against optax L-BFGS on the same segments;
+- the detector: the followed ball's blob centres and radii against the truth's projection.
+
+Groups: ``2cam-240`` (two 1280x720 cameras at 240 fps: shots at 5-35 m/s, side netting,
+post, bar, lobs, stopped and cleared near the line, decoys in some), ``stress-240`` (the same
+rig with looks beyond the renderer's random ranges: low sun, dim drifting light, the whole
+frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps) and
+``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal).
 
 Run: ``.venv/bin/python benchmarks/bench_judge.py`` (about 40 minutes here; ``--quick`` for
 a smaller sample, ``--keep DIR`` to keep the clips, ``--json FILE`` for the per-clip rows).
@@ -21,6 +28,7 @@ a smaller sample, ``--keep DIR`` to keep the clips, ``--json FILE`` for the per-
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -73,6 +81,15 @@ def plan(quick: bool):
     one = {"cams": 1, "fps": 60.0, "image_size": size}
     for v in ([15, 30] if quick else [10, 15, 20, 25, 30]):
         out.append(("1cam-60", "shot", 900 + v, dict(speed_mps=float(v), **one), False))
+    # Looks pushed beyond the renderer's random ranges (the acceptance clips come from another
+    # renderer): low sun and long shadows, dim light drifting by 25 %, the whole frame time
+    # exposed (the longest blur), heavy noise and compression, dark corners.
+    stress = [("shot", dict(speed_mps=10.0)), ("shot", dict(speed_mps=20.0)),
+              ("shot", dict(speed_mps=30.0)), ("wide", {}), ("post", {}),
+              ("stopped", dict(margin_m=-0.05)), ("stopped", dict(margin_m=0.05)),
+              ("cleared", dict(margin_m=0.06))]
+    for k, (fam, kw) in enumerate(stress[::2] if quick else stress):
+        out.append(("stress-240", fam, 1100 + k, dict(stress=True, **kw, **two), k % 3 == 2))
     seed_cam = {"cams": 1, "fps": 30.0, "image_size": (640, 480), "preset": "futsal"}
     kicks = SEED_KICKS[::3] if quick else SEED_KICKS
     for k, (dist, _, speed, _) in enumerate(kicks):
@@ -99,7 +116,21 @@ def build(family, seed, kwargs, decoys):
             # was driven along the ground.
             return make_scene("stopped", seed=seed, margin_m=0.6, speed_mps=speed,
                               keeper=False, **kw)
-    return make_scene(family, seed=seed, decoys=decoys, **kwargs)
+    kw = dict(kwargs)
+    if kw.pop("stress", False):
+        scene = make_scene(family, seed=seed, decoys=decoys, **kw)
+        rng = np.random.default_rng(seed + 7)
+        elevation = math.radians(rng.uniform(5.0, 12.0))
+        azimuth = rng.uniform(0.0, 2.0 * math.pi)
+        look = dataclasses.replace(
+            scene.look, sun_direction=(math.cos(elevation) * math.cos(azimuth),
+                                       math.cos(elevation) * math.sin(azimuth),
+                                       math.sin(elevation)),
+            sun_rgb=tuple(0.4 * c for c in scene.look.sun_rgb), exposure_s=0.98 / kw["fps"],
+            noise_dn=6.0, crf=33, gain_amplitude=0.25, gain_period_s=0.5, vignette=0.5,
+            shadows=True)
+        return dataclasses.replace(scene, name=scene.name + "+stress", look=look)
+    return make_scene(family, seed=seed, decoys=decoys, **kw)
 
 
 def judge_clip(clip: Path, method: str = "lm"):
