@@ -30,6 +30,7 @@ from ._fit import (
     pad_observations,
 )
 from ._goal import GoalFrame
+from ._reconstruct import point_from_size
 from ._track import Track, kinematic_fit, kinematic_fit_free
 
 # What the fit's covariance does not contain: calibration and detector biases, m.
@@ -169,8 +170,13 @@ class SegmentFitter:
         for rolling in models:
             points = [o.point for o in window]
             if use_size:
-                points = self._lone_camera_depths(points, self.cameras[next(iter(cams_seen))],
-                                                  rolling)
+                k_cam = next(iter(cams_seen))
+                if not rolling:
+                    # In the air, start from the depths the ball's size gives (the tracker may
+                    # have put a small blob on the ground), then let gravity scale them.
+                    points = [point_from_size(self.cameras[k_cam], k_cam, o.blobs[k_cam],
+                                              self.goal.ball_radius_m, o.t_s) for o in window]
+                points = self._lone_camera_depths(points, self.cameras[k_cam], rolling)
             k_start = kinematic_fit(points, self.goal.ball_radius_m, t_ref=window[0].t_s)
             # The kinematic fit's state is at the window's first instant, near t_ref.
             starts[rolling] = (k_start.predict(t_ref)[0],
@@ -195,23 +201,27 @@ class SegmentFitter:
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
         fit = assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
                      t_last - t_ref, np.array(sig))
-        if use_size and not rolling:
-            fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))])
+        if use_size:
+            fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling)
         return fit
 
-    def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera) -> SegmentFit:
+    def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera, rolling: bool) -> SegmentFit:
         """Add what one camera cannot see to a lone camera's margin: the scale of the path
         along its rays. The ball's size fixes it only to its systematic bias (shading and
         compression, up to 15 %: benchmarks/README.md), and gravity's curvature only as well
         as a vertical Magnus force is known; a path scaled about the camera by that much
         projects to the same image points. The margin's spread over that scale range is
         added to its uncertainty (a ball it could put outside the posts is no certain goal,
-        nor one it could put inside them a certain miss)."""
+        nor one it could put inside them a certain miss). On the ground the ray meets the
+        ground's plane where the fit put it; but the size cannot tell that ball from one in
+        the air nearer the camera on the same rays, so nearer scales count there."""
         if fit.path_m is None or len(fit.path_m) == 0:
             return fit
         c = camera.centre_m
         spread = 0.0
-        for scale in (1.0 - LONE_SCALE_SIGMA, 1.0 + LONE_SCALE_SIGMA):
+        scales = ((1.0 - LONE_SCALE_SIGMA,) if rolling else
+                  (1.0 - LONE_SCALE_SIGMA, 1.0 + LONE_SCALE_SIGMA))
+        for scale in scales:
             scaled = c + scale * (fit.path_m - c)
             spread = max(spread, abs(float(np.max(self.goal.box_depth_m(scaled)))
                                      - fit.margin_m))

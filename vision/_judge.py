@@ -34,6 +34,8 @@ from ._video import Frame
 NEAR_BOX_M = 0.6
 # A play at the goal: the ball came this close to the goal box, m.
 RELEVANT_M = 2.5
+# Where along its ray a lone camera's point may be, relative to where its size puts it.
+LONE_DEPTH_SCALES = (0.6, 0.75, 0.9, 1.1, 1.3, 1.6)
 
 
 @dataclass
@@ -183,14 +185,30 @@ class Judge:
 
     # ------------------------------------------------------------------------- decisions
 
+    def _nearest_m(self, observations) -> float:
+        """The deepest the raw points of some observations come into the goal box, m. A lone
+        camera's depth is its blob's size, good to 40 % at worst (a small, blurred, shaded
+        ball: benchmarks/README.md): its points count anywhere along their rays in that
+        range, which the physics fit then narrows down (gravity's curvature)."""
+        pts = np.array([o.point.position_m for o in observations])
+        depth = float(np.max(self.goal.box_depth_m(pts)))
+        lone = {k for o in observations for k in o.blobs}
+        if len(lone) == 1 and all(len(o.blobs) == 1 for o in observations):
+            c = self.cameras[next(iter(lone))].centre_m
+            for scale in LONE_DEPTH_SCALES:
+                depth = max(depth, float(np.max(self.goal.box_depth_m(c + scale * (pts - c)))))
+        return depth
+
     def _note_raw(self, track: Track, obs) -> None:
         state = self.states[track.id]
         p = obs.point.position_m
         depth = float(self.goal.box_depth_m(p))
-        if depth > -RELEVANT_M:
-            state.relevant = True
         if depth < -0.05:
             state.seen_outside = True
+        # The deepest it may have come (along its rays, for a lone camera).
+        depth = max(depth, self._nearest_m([obs]))
+        if depth > -RELEVANT_M:
+            state.relevant = True
         if state.deepest_raw is None or depth > state.deepest_raw[0]:
             sigma = math.sqrt(max(float(obs.point.covariance[1, 1]), 0.0))
             state.deepest_raw = (depth, sigma, obs.t_s, obs.frame)
@@ -255,10 +273,10 @@ class Judge:
                         frame: Frame) -> list[Decision]:
         if state.goal is not None:
             return []
-        points = [o.point.position_m for o in track.segment_points(index)]
-        if len(points) < 3:
+        obs = track.segment_points(index)
+        if len(obs) < 3:
             return []
-        if float(np.max(self.goal.box_depth_m(np.array(points)))) < -NEAR_BOX_M:
+        if self._nearest_m(obs) < -NEAR_BOX_M:
             return []
         for part in self._refine(track, index):
             if len(track.segments[part]) < 3:
@@ -337,8 +355,8 @@ class Judge:
                 break
             seg = todo[0]
             done.add(seg.first)
-            pts = np.array([o.point.position_m for o in track.segment_points(seg.index)])
-            if len(pts) < 3 or np.max(self.goal.box_depth_m(pts)) < -NEAR_BOX_M:
+            obs = track.segment_points(seg.index)
+            if len(obs) < 3 or self._nearest_m(obs) < -NEAR_BOX_M:
                 continue
             for part in self._refine(track, seg.index):
                 if len(track.segments[part]) >= 3:
