@@ -272,6 +272,7 @@ def main() -> int:
                "decoys": decoys, "cameras": len(scene.cameras), "fps": scene.cameras[0].fps,
                "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
                "steady_instants_per_s": judge.steady_per_s,
+               "ray_rejects": judge.tracker.ray_rejects,
                "fit_s": judge.fit_seconds, "fits": judge.fits,
                "cpu_ms_per_instant": 1000 * judge.cpu_s / instants,
                "main_cpu_ms_per_instant": 1000 * judge.main_cpu_s / instants,
@@ -346,6 +347,11 @@ def report(rows):
         ceiling = min(2000.0 / np.median(cpu), 1000.0 / np.median(main_cpu))
         print(f"  CPU-bound ceiling on 2 idle cores: {ceiling:.0f} instants/s, i.e. "
               f"{ceiling:.0f} frames/s for each of the {cams} camera(s)")
+        rejects = [r.get("ray_rejects", 0) for r in rs]
+        if rs[0]["cameras"] > 1:
+            print(f"  instants whose rays all missed (out-of-sync test; it fires at "
+                  f"max(6, 3 % of the rate)): median {np.median(rejects):.0f}, max "
+                  f"{max(rejects)} per clip")
         centre = [v for r in rs for v in r.get("centre_px", [])]
         ratio = [v for r in rs for v in r.get("radius_ratio", [])]
         if centre:
