@@ -37,8 +37,10 @@ from ._track import Track, kinematic_fit, kinematic_fit_free
 SYSTEMATIC_SIGMA_M = 0.002
 # Unmodelled acceleration when the path is followed beyond its observations, m/s^2.
 MODEL_ACCEL_SIGMA_MPS2 = 3.0
-# One camera's systematic depth-scale error in the air (the ball's size is biased by up to
-# 15 % by shading and compression, measured on rendered clips: benchmarks/README.md).
+# One camera's depth-scale error (1 sigma): the measured/true radius of the followed ball
+# spreads by about +-15 % about its median on rendered clips (benchmarks/README.md, the
+# detector lines); its bias (the median: 0.9 at 240 fps, 0.75 at 60 fps) gravity's curvature
+# takes out in the air.
 LONE_SCALE_SIGMA = 0.15
 
 
@@ -157,9 +159,9 @@ class SegmentFitter:
                 uv.append((b.u, b.v))
                 sig.append(max(b.sigma_px, 0.25))
                 rad.append(b.radius_px)
-                # The blob radius gives the depth, loosely: shading and compression bias it by
-                # up to 15 % (measured on rendered clips); gravity (in the air) and the ground
-                # (rolling) add to it.
+                # The blob radius gives the depth, loosely: shading, blur and compression
+                # bias it by 10-25 % and scatter it by 15 % (benchmarks/README.md); gravity (in
+                # the air) and the ground (rolling) add to it.
                 sig_rad.append(0.15 * b.radius_px + 0.5 if use_size else math.inf)
         # One camera: the depth comes from the ball's size and from gravity's curvature, which
         # a vertical Magnus force can mimic: the spin is held closer to zero than with two.
@@ -207,8 +209,8 @@ class SegmentFitter:
 
     def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera, rolling: bool) -> SegmentFit:
         """Add what one camera cannot see to a lone camera's margin: the scale of the path
-        along its rays. The ball's size fixes it only to its systematic bias (shading and
-        compression, up to 15 %: benchmarks/README.md), and gravity's curvature only as well
+        along its rays. The ball's size fixes it only to its spread (shading, blur and
+        compression: benchmarks/README.md), and gravity's curvature only as well
         as a vertical Magnus force is known; a path scaled about the camera by that much
         projects to the same image points. The margin's spread over that scale range is
         added to its uncertainty (a ball it could put outside the posts is no certain goal,

@@ -491,9 +491,10 @@ class BallDetector:
         box_mask = self.frame_mask[gy0:gy0 + filled.shape[0], gx0:gx0 + filled.shape[1]]
         near = bool(np.any(box_mask[filled > 0]))
         contrast = float(cv2.mean(sc_box, mask=filled)[0]) * t_y / 64.0
-        # A centroid's error: compression and shading leave about half a pixel whatever the
-        # ball's size (measured on rendered clips, benchmarks/README.md); blur and a ragged
-        # or incomplete outline add to it.
+        # A centroid's scatter: compression and noise leave about half a pixel whatever the
+        # ball's size (the fits' residuals on rendered clips); blur and a ragged or
+        # incomplete outline add to it. Shading biases it by about a pixel more, towards the
+        # lit side (benchmarks/README.md): the edge fit below takes most of that out.
         sigma = 0.5 + 0.02 * length + 0.5 * abs(1.0 - min(fill, 1.5))
         if expected_radius_px is not None:
             # A blob smaller than the ball it should be is part of it (the rest against

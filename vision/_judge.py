@@ -186,10 +186,12 @@ class Judge:
     # ------------------------------------------------------------------------- decisions
 
     def _nearest_m(self, observations) -> float:
-        """The deepest the raw points of some observations come into the goal box, m. A lone
-        camera's depth is its blob's size, good to 40 % at worst (a small, blurred, shaded
-        ball: benchmarks/README.md): its points count anywhere along their rays in that
-        range, which the physics fit then narrows down (gravity's curvature)."""
+        """The deepest the raw points of some observations come into the goal box, m.
+
+        A lone camera's depth is its blob's size, whose measured/true ratio runs from 0.57
+        to 0.99 (10th to 90th percentile; a small, blurred, shaded ball:
+        benchmarks/README.md): its points count anywhere along their rays in that range,
+        which the physics fit then narrows down (gravity's curvature)."""
         pts = np.array([o.point.position_m for o in observations])
         depth = float(np.max(self.goal.box_depth_m(pts)))
         lone = {k for o in observations for k in o.blobs}
