@@ -42,6 +42,9 @@ MODEL_ACCEL_SIGMA_MPS2 = 3.0
 # detector lines); its bias (the median: 0.9 at 240 fps, 0.75 at 60 fps) gravity's curvature
 # takes out in the air.
 LONE_SCALE_SIGMA = 0.15
+# A fit within this RMS image residual explains the images (good fits of rendered clips
+# leave 0.4-1.2 px: benchmarks/README.md), px.
+LONE_GROUND_RMS_PX = 1.5
 
 
 @dataclass
@@ -123,7 +126,8 @@ class SegmentFitter:
             theta = initial_theta(fitter.rolling, (0.0, -1.0, 0.5), (0.0, 1.0, 0.0))
             jax.block_until_ready(fit_segment(fitter, theta, self.aero, self.stack, obs).theta)
 
-    def fit(self, track: Track, segment: int, *, closed: bool) -> SegmentFit | None:
+    def fit(self, track: Track, segment: int, *, closed: bool,
+            after_flight: bool = False) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -131,6 +135,7 @@ class SegmentFitter:
             segment: the segment's index.
             closed: the segment ended at a contact (its path may be followed half a frame
                 past its last observation, to the contact).
+            after_flight: the ball may have been in the air just before the segment.
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -203,7 +208,12 @@ class SegmentFitter:
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
         fit = assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
                      t_last - t_ref, np.array(sig))
-        if use_size:
+        # A lone camera's rolling fit that explains the images to the detector's noise puts
+        # a ball rolling from the first on the ground (one in the air on the same rays would
+        # fall, not roll along a line). After a flight the ball may as well be in the net:
+        # slow enough, anything fits a roll.
+        on_ground = rolling and fit.rms_px <= LONE_GROUND_RMS_PX and not after_flight
+        if use_size and not on_ground:
             fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling)
         return fit
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._calibration import Calibration
-from ._crossing import SegmentFit, SegmentFitter
+from ._crossing import LONE_GROUND_RMS_PX, SegmentFit, SegmentFitter
 from ._decision import Decision, Verdict, best_fit, decision_from_fit, verdict
 from ._detect import BallDetector
 from ._goal import GoalFrame
@@ -226,7 +226,13 @@ class Judge:
 
     def _fit(self, track: Track, segment: int, closed: bool) -> SegmentFit | None:
         start = time.perf_counter()
-        fit = self.fitter.fit(track, segment, closed=closed)
+        # Whether the ball may have been in the air just before (unless the segment before
+        # it was a roll that explains its images, or there was none).
+        before = self.states[track.id].fits.get(segment - 1)
+        rolled = (before is not None and before.rolling
+                  and before.rms_px <= LONE_GROUND_RMS_PX)
+        fit = self.fitter.fit(track, segment, closed=closed,
+                              after_flight=segment > 0 and not rolled)
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
         if fit is not None:
