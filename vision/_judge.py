@@ -194,9 +194,10 @@ class Judge:
         which the physics fit then narrows down (gravity's curvature)."""
         pts = np.array([o.point.position_m for o in observations])
         depth = float(np.max(self.goal.box_depth_m(pts)))
-        lone = {k for o in observations for k in o.blobs}
-        if len(lone) == 1 and all(len(o.blobs) == 1 for o in observations):
-            c = self.cameras[next(iter(lone))].centre_m
+        # (In a rig of several cameras a point one camera alone saw has its depth from the
+        # track's prediction, and the play is decided where the others see it too.)
+        if len(self.cameras) == 1:
+            c = self.cameras[0].centre_m
             for scale in LONE_DEPTH_SCALES:
                 depth = max(depth, float(np.max(self.goal.box_depth_m(c + scale * (pts - c)))))
         return depth
