@@ -6,6 +6,12 @@ random subset against scipy DOP853 at rtol 1e-12), against a scipy ``solve_ivp``
 vector field, goal-plane event) at the loosest tolerance that still gives 1 mm, and the ratio.
 
     .venv/bin/python benchmarks/bench_integrators.py [--batch 100000] [--check 100]
+    .venv/bin/python benchmarks/bench_integrators.py --contacts [--batch 20000]
+
+``--contacts`` prints the cost of the whole flight (bounces, the frame, the net, the wall:
+what ``simulate`` and ``simulate_batch`` integrate) against the same RK4 stopped at the first
+ground contact with only the planes located (what they integrated before contacts): compile
+time of one flight, and batch throughput on the same kicks, step and ``t_max``.
 """
 
 from __future__ import annotations
@@ -94,12 +100,73 @@ def median_time(fn, repeats=5):
     return statistics.median(times)
 
 
+def _plane_only(scenario, model, integrator):
+    """The flight without contacts: planes, apex and the first ground contact, which ends it."""
+    from kickopt._integrate import Events
+
+    def one(k):
+        y0 = ko.launch_state(k, scenario.ball_position_m)
+        sol = integrator.solve(model, y0, Events(scenario.planes, scenario.ball_radius_m))
+        return sol.plane_state[0]
+
+    return one
+
+
+def contacts(args) -> None:
+    import equinox as eqx
+
+    from kickopt._config import FAST_COMPILE_FLAGS
+
+    scenario = ko.spot("football", SPOT)
+    model = ko.default_model(scenario)
+    kicks = random_kicks(args.batch)
+    one = jax.tree.map(lambda a: a[0], kicks)
+    print(f"XLA_FLAGS: {os.environ.get('XLA_FLAGS')} (the CLI adds {FAST_COMPILE_FLAGS})")
+    print("\n== compile time of one flight (median of 3 fresh compiles) ==")
+    for unroll in (False, True):
+        integ = ko.RK4(unroll_stages=unroll)
+        for name, fn in (("whole flight", lambda k, i=integ: _simulate(k, scenario, model, i,
+                                                                         False).outcome),
+                         ("plane-only", _plane_only(scenario, model, integ))):
+            times = []
+            for _ in range(3):
+                jitted = jax.jit(lambda k, fn=fn: fn(k))
+                t0 = time.perf_counter()
+                jitted.lower(one).compile()
+                times.append(time.perf_counter() - t0)
+            print(f"rk4 unroll_stages={unroll!s:5s} {name:12s}: {statistics.median(times):5.2f} s")
+    print(f"\n== throughput, {args.batch} kicks, simulate_batch's chunks of 256 over "
+          f"{len(jax.devices())} devices (median of 3) ==")
+    n = args.batch // 256 * 256
+    sub = jax.tree.map(lambda a: a[:n], kicks)
+    for step, t_max in ((0.01, 5.0), (0.05, 3.0)):
+        for unroll in (False, True):
+            integ = ko.RK4(step_s=step, t_max_s=t_max, unroll_stages=unroll)
+            whole = lambda k, i=integ: ko.simulate_batch(k, scenario, model, i)  # noqa: E731
+            plane = _plane_only(scenario, model, integ)
+            chunked = eqx.filter_jit(lambda k, plane=plane: jax.lax.map(
+                jax.vmap(plane), jax.tree.map(lambda a: a.reshape(-1, 256), k)))
+            rates = {}
+            for name, fn in (("whole flight", whole), ("plane-only", chunked)):
+                jax.block_until_ready(fn(sub))
+                rates[name] = n / median_time(lambda fn=fn, sub=sub: fn(sub), repeats=3)
+            print(f"rk4 step {step * 1e3:3.0f} ms t_max {t_max:g} s unroll={unroll!s:5s}: "
+                  f"whole flight {rates['whole flight']:9,.0f}/s, plane-only "
+                  f"{rates['plane-only']:9,.0f}/s, ratio "
+                  f"{rates['plane-only'] / rates['whole flight']:.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=100_000)
     parser.add_argument("--check", type=int, default=100, help="kicks checked against DOP853")
     parser.add_argument("--scipy-kicks", type=int, default=1000)
+    parser.add_argument("--contacts", action="store_true",
+                        help="only the cost of contacts (whole flight against plane-only)")
     args = parser.parse_args()
+    if args.contacts:
+        contacts(args)
+        return
 
     scenario = ko.spot("football", SPOT)
     model = ko.default_model(scenario)

@@ -78,7 +78,8 @@ def optax_lbfgs(max_iterations: int = 200):
 
     def miss(u, scenario, model):
         p = _solve.params_of(u, jnp.asarray(free), jnp.zeros(5), bounds)
-        f = k.simulate_unjitted(_solve.kick_from_parameters(p), scenario, model, integrator)
+        f = k.simulate_unjitted(_solve.kick_from_parameters(p), scenario, model, integrator,
+                                whole_flight=False)
         state = jnp.where(f.crossed, f.solution.plane_state[0], f.solution.end_state)
         short = jnp.where(f.crossed, 0.0, state[1])
         return 0.5 * ((state[0] - target[0]) ** 2 + (state[2] - target[1]) ** 2 + short**2)

@@ -1,10 +1,12 @@
 """kickopt: differentiable set-piece ball flight in JAX.
 
-Simulate kicked footballs and futsal balls with drag and spin, judge them per Law 10, and
-differentiate through the flight.
+Simulate kicked footballs and futsal balls with drag and spin, bouncing off the ground, the
+goal frame, the net and the wall, judge them per Law 10 on the whole flight, and
+differentiate through it.
 """
 
 from ._batch import simulate_batch as simulate_batch
+from ._contacts import bounce as bounce
 from ._entry import entry_margin as entry_margin
 from ._evaluate import Noise as Noise
 from ._evaluate import goal_fractions as goal_fractions
@@ -17,6 +19,10 @@ from ._flight import default_model as default_model
 from ._flight import flight_from_solution as flight_from_solution
 from ._flight import simulate as simulate
 from ._flight import simulate_unjitted as simulate_unjitted
+from ._flight import world_for as world_for
+from ._frame import SHAPES as SHAPES
+from ._frame import Frame as Frame
+from ._frame import frame_for as frame_for
 from ._integrate import RK4 as RK4
 from ._integrate import AbstractIntegrator as AbstractIntegrator
 from ._integrate import Events as Events
@@ -62,6 +68,9 @@ from ._solve import SolveResult as SolveResult
 from ._solve import SolveStatus as SolveStatus
 from ._solve import default_bounds as default_bounds
 from ._solve import solve as solve
+from ._surfaces import SURFACES as SURFACES
+from ._surfaces import Surface as Surface
+from ._surfaces import get_surface as get_surface
 from ._sweep import GridSampler as GridSampler
 from ._sweep import NormalSampler as NormalSampler
 from ._sweep import SweepResult as SweepResult
@@ -72,6 +81,9 @@ from ._targets import Target as Target
 from ._targets import resolve_target as resolve_target
 from ._verify import Verification as Verification
 from ._verify import verify as verify
+from ._world import END_REASONS as END_REASONS
+from ._world import SURFACE_NAMES as SURFACE_NAMES
+from ._world import World as World
 
 # Loaded on first use: diffrax takes most of a second to import, optax (the fit's) a fifth.
 _LAZY = {"Diffrax": ("._diffrax", "Diffrax"), "fit_tracks": ("._fit", "fit"),

@@ -14,12 +14,13 @@ from ._flight import Flight, default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import Kick
 from ._models import AbstractModel
-from ._scenario import Scenario
+from ._scenario import Scenario, program_key
 
 
 @eqx.filter_jit
-def _run(kicks, scenario, model, integrator, devices):
-    one = jax.vmap(lambda k: simulate_unjitted(k, scenario, model, integrator))
+def _run(kicks, scenario, model, integrator, devices, save_samples=False, whole_flight=True):
+    one = jax.vmap(lambda k: simulate_unjitted(k, scenario, model, integrator, save_samples,
+                                               whole_flight))
 
     def per_device(block):  # (chunks, chunk): one chunk after another, each vectorised
         return jax.lax.map(one, block)
@@ -43,6 +44,8 @@ def simulate_batch(
     integrator: AbstractIntegrator | None = None,
     *,
     chunk_size: int = 256,
+    save_samples: bool = False,
+    whole_flight: bool = True,
 ) -> Flight:
     """Simulate a 1-D batch of kicks.
 
@@ -55,6 +58,11 @@ def simulate_batch(
         kicks: a :class:`Kick` whose fields have shape ``(n,)``.
         scenario, model, integrator: as for :func:`simulate`.
         chunk_size: kicks per vectorised chunk.
+        save_samples: keep each flight's samples (``flight.solution.samples``: a state per
+            integrator step and event, memory ``n`` times one flight's).
+        whole_flight: the whole flight, contacts included, as :func:`simulate` judges it;
+            ``False``: the contact-free flight to the first ground contact, clean entries
+            only (several times cheaper: benchmarks/README.md, "Contacts").
 
     Returns:
         A :class:`Flight` whose fields have a leading axis of length ``n``.
@@ -78,5 +86,6 @@ def simulate_batch(
     if len(devices) > 1:
         sharding = NamedSharding(Mesh(np.asarray(devices), ("d",)), PartitionSpec("d"))
         padded = jax.device_put(padded, sharding)
-    out = _run(padded, scenario, model, integrator, devices)
+    out = _run(padded, program_key(scenario), model, integrator, devices, save_samples,
+               whole_flight)
     return jax.tree.map(lambda a: a.reshape((total,) + a.shape[3:])[:n], out)

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
-from ._outcome import _box_distance, centre_past_line, woodwork_distances
+from ._frame import path_piece_distances
+from ._outcome import centre_past_line, woodwork_distances
 from ._scenario import Scenario
 
 # Temperature of the search's soft minimum over the frame's edges, m.
@@ -71,46 +71,17 @@ def opening_rooms(position_m, velocity_mps, scenario, accel_mps2):
                       scenario.goal_height_m - r - behind[2]])
 
 
-def _searchentry_rooms(position_m, velocity_mps, scenario, accel_mps2):
-    """:func:`_entry_room` without the golden-section search, for the solver's Jacobians.
-
-    On a straight path the least distance to a box is reached at an end of the path or
-    where it passes closest to one of the box's edges (seen along the edge); those points,
-    plus the closest approach to the box's centre (so that a path through a box reads as
-    touching it), are taken on the bent path and the box distance evaluated exactly there.
-    The three boxes (right post, left post, bar) are one batched computation: one copy in
-    the compiled program.
-    """
+def search_entry_rooms(position_m, velocity_mps, scenario, accel_mps2):
+    """:func:`entry_rooms` without the golden-section search, for the solver's Jacobians
+    (:func:`kickopt._frame.path_piece_distances`: the frame's own shapes, closed-form
+    candidate points)."""
     r, d = scenario.ball_radius_m, scenario.line_width_m
-    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
     velocity = _forward(velocity_mps)
     vy = velocity[1]
-    accel = accel_mps2
-    tau_front, tau_back = (-d - r) / vy, r / vy
-    zero = jnp.zeros_like(half)
-    lo = jnp.stack([jnp.stack([half, -d, zero]), jnp.stack([-half - d, -d, zero]),
-                    jnp.stack([-half - d, -d, height])])
-    hi = jnp.stack([jnp.stack([half + d, zero, height + d]), jnp.stack([-half, zero, height + d]),
-                    jnp.stack([half + d, zero, height + d])])
-    # Each box's edges run along one axis (z for the posts, x for the bar): the path is seen
-    # in the plane of the other two, and the edges are the corners of the box there.
-    seen = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 1.0]])
-    corner_of = np.array([[[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0], [.5, .5, .5]],
-                          [[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0], [.5, .5, .5]],
-                          [[0, 0, 0], [0, 0, 1], [0, 1, 0], [0, 1, 1], [.5, .5, .5]]])
-
-    def room(lo, hi, seen, corner_of):
-        points = lo[None, :] + corner_of * (hi - lo)[None, :]
-        v = velocity * seen
-        tau = jnp.clip(((points - position_m[None, :]) @ v) / (velocity @ v + 1e-12),
-                       tau_front, tau_back)
-        tau = jnp.concatenate([jnp.stack([tau_front, tau_back]), tau])
-        path = (position_m[None, :] + tau[:, None] * velocity[None, :]
-                + 0.5 * (tau * tau)[:, None] * accel[None, :])
-        return jnp.min(_box_distance(path, lo, hi))
-
-    rooms = jax.vmap(room)(lo, hi, jnp.asarray(seen, lo.dtype), jnp.asarray(corner_of, lo.dtype))
-    return jnp.concatenate([opening_rooms(position_m, velocity, scenario, accel), rooms - r])
+    rooms = path_piece_distances(position_m, velocity, accel_mps2, (-d - r) / vy, r / vy,
+                                 scenario.frame)
+    return jnp.concatenate([opening_rooms(position_m, velocity, scenario, accel_mps2),
+                            rooms - r])
 
 
 def smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
@@ -119,5 +90,5 @@ def smooth_entry_margin(position_m, velocity_mps, scenario, accel_mps2):
     The hard minimum's kinks, where the nearest edge changes, would stall the quasi-Newton
     steps.
     """
-    room = _searchentry_rooms(position_m, velocity_mps, scenario, accel_mps2)
+    room = search_entry_rooms(position_m, velocity_mps, scenario, accel_mps2)
     return -SOFTMIN_M * jax.nn.logsumexp(-room / SOFTMIN_M)

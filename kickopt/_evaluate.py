@@ -60,7 +60,8 @@ EVALUATION_BLOCK = 128
 
 def _outcome_chunk(params, scenario, model, integrator):
     def one(p):
-        flight = simulate_unjitted(kick_from_parameters(p), scenario, model, integrator)
+        flight = simulate_unjitted(kick_from_parameters(p), scenario, model, integrator,
+                                  whole_flight=False)
         return flight.outcome, flight.wall_clearance_m, flight.crossing_position_m[::2]
 
     # Blocks of EVALUATION_BLOCK lanes one after another: a block's working set stays in

@@ -87,8 +87,9 @@ class Answer(NamedTuple):
 
     @property
     def crossing_xz_m(self) -> tuple[float, float] | None:
-        """The verified crossing point (x, z), m, or ``None``."""
-        f = self.verification.flight
+        """The verified crossing point (x, z) of the planned (contact-free) path, m, or
+        ``None``."""
+        f = self.verification.planned
         if not bool(f.crossed):
             return None
         x, _, z = (float(v) for v in np.asarray(f.crossing_position_m))
@@ -258,8 +259,8 @@ def _nearest(scenario, exact, region, model, integrator, hit, on_point, common):
 def _limit(checked: Verification, scenario: Scenario, wall: float, kick: Kick,
            bounds: Bounds, target: Target, free: tuple[str, ...]) -> str | None:
     """What keeps a clean goal from the exact point: a part of the frame, the wall, a bound."""
-    crossing = checked.flight.crossing_position_m
-    if not bool(checked.flight.crossed):
+    crossing = checked.planned.crossing_position_m
+    if not bool(checked.planned.crossed):
         return None
     x, _, z = (float(v) for v in np.asarray(crossing))
     if target.distance_m(x, z) < 5e-3:
@@ -268,7 +269,7 @@ def _limit(checked: Verification, scenario: Scenario, wall: float, kick: Kick,
     if float(checked.entry_margin_m) < BINDING_M:
         reasons.append(f"the ball arrives at {checked.arrival_angle_deg():.0f} deg to the goal "
                        f"line and would clip {checked.nearest_part(scenario)} any closer")
-    if scenario.wall is not None and float(checked.flight.wall_clearance_m) < wall + BINDING_M:
+    if scenario.wall is not None and float(checked.planned.wall_clearance_m) < wall + BINDING_M:
         reasons.append("the wall")
     p = kick_parameters(kick)
     lo, hi = np.asarray(bounds.lo), np.asarray(bounds.hi)

@@ -1,9 +1,13 @@
 """Integrators: fixed-step RK4 in ``lax.scan`` (diffrax with ``diffrax.Event`` is in
 :mod:`kickopt._diffrax`, imported on first use: diffrax takes most of a second to import).
 
-Both return a :class:`Solution`: the first rising crossing of each plane, the apex, the first
-ground contact (which ends the flight) or the state at ``t_max``, and optional samples. Both
-are differentiable with respect to the initial state and every model parameter.
+Both return a :class:`Solution`. Given a :class:`kickopt._world.World` (what
+:func:`kickopt.simulate` passes) they integrate the whole flight: from event to event, each
+event acted on by :func:`kickopt._world.act` (bounces off the ground and the frame, skidding
+and rolling, the Law 10 decision, the net, the wall), until the ball stops, leaves the field,
+rests in the net or ``t_max`` passes. Without one the flight ends at its first ground contact.
+Both are differentiable with respect to the initial state and every model parameter, event
+times included.
 """
 
 from __future__ import annotations
@@ -15,22 +19,54 @@ from typing import ClassVar, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool, Float, Int
 
+from ._contacts import dot3
+from ._frame import prism_distance
 from ._models import AbstractModel
+from ._world import (
+    CONTACT_LIMIT,
+    E_APEX,
+    E_GROUND,
+    E_LINE,
+    E_TOUCH_LEFT,
+    E_TOUCH_RIGHT,
+    END_REASONS,
+    ENDED,
+    GOAL_SCORED,
+    MAX_CONTACTS,
+    NUM_FIXED_AFFINE,
+    T_MAX,
+    Discrete,
+    Logged,
+    World,
+    act,
+    affine_active,
+    affine_linear,
+    affine_offsets,
+    initial_discrete,
+    piece_probe,
+    piece_values,
+    select_prism,
+    world_prisms,
+)
+from ._world import field as world_field
 
 
 class Events(NamedTuple):
-    """What the integrators look for besides the ground.
+    """What the integrators look for.
 
     Attributes:
         planes: one row ``(nx, ny, nz, c)`` per plane; its event is the first time
             ``n · position - c`` rises through zero (e.g. the goal plane ``(0, 1, 0, 0)``).
         ground_z_m: height of the ball centre at ground contact (the ball radius), m.
+        world: what the flight meets (ground, frame, net, wall, touch lines); ``None``
+            ends the flight at its first ground contact.
     """
 
     planes: Float[Array, "P 4"]
     ground_z_m: Float[Array, ""]
+    world: World | None = None
 
 
 class Solution(NamedTuple):
@@ -44,11 +80,25 @@ class Solution(NamedTuple):
             there without another evaluation of the model.
         apex_t_s: time of the highest point (0 if the ball never rises), s.
         apex_state: state at the apex.
-        landed: whether the ball touched the ground before ``t_max``.
-        end_t_s: time the flight ended (landing, else ``t_max``), s.
+        landed: whether the ball touched the ground before the flight ended.
+        end_t_s: time the flight ended, s.
         end_state: state at the end.
         sample_t_s: sample times (NaN after the end), s; empty unless samples were asked for.
         samples: states at the sample times.
+        end_reason: how it ended (:data:`kickopt._world.END_REASONS`; ``t-max``, or
+            ``stopped`` at the first ground contact without a world).
+        landing_t_s, landing_state: the first ground contact (NaN if none).
+        decision: the Law 10 decision (:data:`kickopt._world.GOAL_SCORED`, ``OUT`` or
+            ``UNDECIDED``).
+        line_t_s, line_state: where the ball centre reached ``y = r`` (the whole ball over
+            the line), inside the goal or not (NaN if never).
+        max_y_m: the largest y the ball centre reached, m.
+        contact_count: contacts in the flight (those past ``max_contacts`` not recorded).
+        contact_t_s, contact_surface, contact_position_m, contact_velocity_in_mps,
+        contact_velocity_out_mps, contact_spin_out_radps, contact_spin_in_radps: the
+            contacts in order (time, :data:`kickopt._world.SURFACE_NAMES` code, ball centre,
+            velocity before and after, spin after and before); NaN / -1 past
+            ``contact_count``.
     """
 
     plane_crossed: Bool[Array, " P"]
@@ -62,6 +112,21 @@ class Solution(NamedTuple):
     end_state: Float[Array, 9]
     sample_t_s: Float[Array, " N"]
     samples: Float[Array, "N 9"]
+    end_reason: Int[Array, ""]
+    landing_t_s: Float[Array, ""]
+    landing_state: Float[Array, 9]
+    decision: Int[Array, ""]
+    line_t_s: Float[Array, ""]
+    line_state: Float[Array, 9]
+    max_y_m: Float[Array, ""]
+    contact_count: Int[Array, ""]
+    contact_t_s: Float[Array, " K"]
+    contact_surface: Int[Array, " K"]
+    contact_position_m: Float[Array, "K 3"]
+    contact_velocity_in_mps: Float[Array, "K 3"]
+    contact_velocity_out_mps: Float[Array, "K 3"]
+    contact_spin_out_radps: Float[Array, "K 3"]
+    contact_spin_in_radps: Float[Array, "K 3"]
 
 
 def event_matrix(events: Events, dtype) -> tuple[Float[Array, "E 9"], Float[Array, " E"]]:
@@ -175,9 +240,10 @@ def locate_on_steps(
 
 
 class AbstractIntegrator(eqx.Module):
-    """Integrates a model from a launch state to the ground or ``t_max``."""
+    """Integrates a model from a launch state to the end of the flight or ``t_max``."""
 
     t_max_s: eqx.AbstractVar[float]
+    max_contacts: eqx.AbstractVar[int]
 
     @abc.abstractmethod
     def solve(
@@ -208,6 +274,7 @@ def _split(event_t, event_state, event_rate, num_planes, y0, end_t_s, end_state,
     crossed = jnp.isfinite(event_t[:num_planes]) & (event_t[:num_planes] <= end_t_s)
     nan = jnp.nan
     apex_found = jnp.isfinite(event_t[num_planes])
+    dtype = y0.dtype
     return Solution(
         plane_crossed=crossed,
         plane_t_s=jnp.where(crossed, event_t[:num_planes], nan),
@@ -220,7 +287,113 @@ def _split(event_t, event_state, event_rate, num_planes, y0, end_t_s, end_state,
         end_state=end_state,
         sample_t_s=sample_t,
         samples=samples,
+        end_reason=jnp.where(landed, END_REASONS.index("stopped"), T_MAX),
+        landing_t_s=jnp.where(landed, end_t_s, nan),
+        landing_state=end_state,
+        decision=jnp.asarray(0),
+        line_t_s=jnp.full((), nan, dtype),
+        line_state=jnp.full(9, nan, dtype),
+        max_y_m=jnp.full((), nan, dtype),
+        contact_count=jnp.asarray(0),
+        contact_t_s=jnp.zeros((0,), dtype),
+        contact_surface=jnp.zeros((0,), int),
+        contact_position_m=jnp.zeros((0, 3), dtype),
+        contact_velocity_in_mps=jnp.zeros((0, 3), dtype),
+        contact_velocity_out_mps=jnp.zeros((0, 3), dtype),
+        contact_spin_out_radps=jnp.zeros((0, 3), dtype),
+        contact_spin_in_radps=jnp.zeros((0, 3), dtype),
     )
+
+
+def solution_from_log(d: Discrete, log: Logged, y0, t_end, y_end, sample_t, samples,
+                      num_planes: int, max_contacts: int) -> Solution:
+    """Assemble a Solution from a whole flight's final discrete state and its event log
+    (one :class:`kickopt._world.Logged` row per iteration or stage; both integrators).
+
+    Every record (each plane's first crossing, the apex, the line, the first bounce, the
+    end, the contacts in order) is one row of the log, picked by a one-hot selection: one
+    matrix product, no gathers (which compile slowly under ``vmap``).
+
+    A flight that did not end by an event ends at ``(t_end, y_end)``: ``t_max``.
+    """
+    nan = jnp.nan
+    dtype = y0.dtype
+    acted = log.acted
+
+    def first(mask):
+        # One-hot row of the first True (all False if none).
+        return mask & (jnp.cumsum(mask) == 1)
+
+    masks = [first(acted & (log.event == NUM_FIXED_AFFINE + i)) for i in range(num_planes)]
+    masks += [first(acted & (log.event == e)) for e in (E_APEX, E_LINE, E_GROUND)]
+    masks.append(first(acted & (log.reason >= 0)))
+    contact = acted & (log.surface >= 0)
+    rank = jnp.cumsum(contact) - 1
+    masks += [contact & (rank == k) for k in range(max_contacts)]
+    select = jnp.stack(masks).astype(dtype)  # (records, iterations)
+    found = jnp.any(select > 0.0, axis=1)
+    rows = jnp.concatenate([log.t[:, None], log.state, log.rate, log.after,
+                            log.surface[:, None].astype(dtype),
+                            log.reason[:, None].astype(dtype)], axis=1)
+    picked = select @ rows
+    t, state, rate, after = picked[:, 0], picked[:, 1:10], picked[:, 10:19], picked[:, 19:28]
+    surface, reason = picked[:, 28], picked[:, 29]
+    p = num_planes
+    apex, line, land, end = p, p + 1, p + 2, p + 3
+    c = slice(p + 4, p + 4 + max_contacts)
+    used = found[c]
+
+    def contact_field(a):
+        return jnp.where(used.reshape((-1,) + (1,) * (a.ndim - 1)), a, nan)
+
+    placed_goal = ~found[line] & (d.decision == GOAL_SCORED)
+    return Solution(
+        plane_crossed=found[:p],
+        plane_t_s=jnp.where(found[:p], t[:p], nan),
+        plane_state=jnp.where(found[:p, None], state[:p], nan),
+        plane_rate=jnp.where(found[:p, None], rate[:p], nan),
+        apex_t_s=jnp.where(found[apex], t[apex], 0.0),
+        apex_state=jnp.where(found[apex], state[apex], y0),
+        landed=found[land],
+        end_t_s=jnp.where(found[end], t[end], t_end),
+        end_state=jnp.where(found[end], after[end], y_end),
+        sample_t_s=sample_t,
+        samples=samples,
+        end_reason=jnp.where(found[end], reason[end].astype(int), T_MAX),
+        landing_t_s=jnp.where(found[land], t[land], nan),
+        landing_state=jnp.where(found[land], state[land], nan),
+        decision=d.decision,
+        line_t_s=jnp.where(found[line], t[line], jnp.where(placed_goal, 0.0, nan)),
+        line_state=jnp.where(found[line], state[line], jnp.where(placed_goal, y0, nan)),
+        max_y_m=d.max_y,
+        contact_count=d.count,
+        contact_t_s=contact_field(t[c]),
+        contact_surface=jnp.where(used, surface[c], -1.0).astype(int),
+        contact_position_m=contact_field(state[c, :3]),
+        contact_velocity_in_mps=contact_field(state[c, 3:6]),
+        contact_velocity_out_mps=contact_field(after[c, 3:6]),
+        contact_spin_out_radps=contact_field(after[c, 6:9]),
+        contact_spin_in_radps=contact_field(state[c, 6:9]),
+    )
+
+
+def no_event(y) -> Logged:
+    """A log row for an iteration that acted on no event."""
+    zero = jnp.zeros((), y.dtype)
+    return Logged(acted=jnp.asarray(False), event=jnp.asarray(-1), t=zero, state=y, rate=y,
+                  after=y, surface=jnp.asarray(-1), reason=jnp.asarray(-1))
+
+
+def _cubic_max(c0, c1, c2, c3, upper):
+    # Largest value of c0 + c1 s + c2 s^2 + c3 s^3 on [0, upper]: the ends, and the vertex
+    # of its quadratic part (the cubic term of a step is a small correction there, and the
+    # value is taken on the cubic itself, a point of the path).
+    def at(s):
+        return c0 + s * (c1 + s * (c2 + s * c3))
+
+    vertex = jnp.where(c2 < 0.0, jnp.clip(-c1 / jnp.where(c2 < 0.0, 2.0 * c2, -1.0), 0.0, upper),
+                       0.0)
+    return jnp.maximum(jnp.maximum(at(0.0), at(upper)), at(vertex))
 
 
 class RK4(AbstractIntegrator):
@@ -237,6 +410,7 @@ class RK4(AbstractIntegrator):
             throughput of large batches) instead of looping over them (one copy of the vector
             field in the program: compiles 2-3x faster, which is what a single solve or a
             CLI call waits for).
+        max_contacts: contacts a whole flight records (a static size); one more ends it.
     """
 
     # 10 ms: the crossing error is then ~1e-8 m (benchmarks/README.md); 40 ms still meets 1 mm.
@@ -244,6 +418,7 @@ class RK4(AbstractIntegrator):
     t_max_s: float = eqx.field(static=True, default=5.0)
     newton_iterations: int = eqx.field(static=True, default=6)
     unroll_stages: bool = eqx.field(static=True, default=False)
+    max_contacts: int = eqx.field(static=True, default=MAX_CONTACTS)
 
     name: ClassVar[str] = "rk4"
 
@@ -253,6 +428,8 @@ class RK4(AbstractIntegrator):
         return math.ceil(self.t_max_s / self.step_s - 1e-9)
 
     def solve(self, model, y0, events, save_samples=False):
+        if events.world is not None:
+            return self._solve_world(model, y0, events, save_samples)
         h = jnp.asarray(self.step_s, y0.dtype)
         field = lambda y: model.vector_field(0.0, y)  # noqa: E731 (all models are autonomous)
         num_events = events.planes.shape[0] + 2
@@ -326,4 +503,197 @@ class RK4(AbstractIntegrator):
             sample_t, samples = jnp.zeros((0,), y0.dtype), jnp.zeros((0, 9), y0.dtype)
         return _split(event_t, event_state, event_rate, num_events - 2, y0, end_t, end_state,
                       landed, sample_t, samples)
+
+    def _solve_world(self, model, y0, events, save_samples):
+        """The whole flight: steps cut short at each event, the rest taken from there.
+
+        Each iteration of one ``lax.scan`` takes an RK4 step, finds the events on it (affine
+        ones as cubics of the step fraction on the method's dense output, the woodwork and
+        the wall at the ends and at the chord's nearest approach), locates the earliest by
+        safeguarded Newton iteration (frozen, then one step with derivatives: the event
+        time carries the implicit derivative ``-dg / g'``), and acts on it; the next step
+        starts there. Events are at most a few per flight, so ``max_contacts + P + 6``
+        extra iterations cover them and the scan's length stays static (a flight that runs
+        out of them first ends there, ``contact-limit``).
+        """
+        world = events.world
+        dtype = y0.dtype
+        planes = events.planes.astype(dtype)
+        num_planes = planes.shape[0]
+        num_affine = NUM_FIXED_AFFINE + num_planes
+        num_pieces = world.num_pieces
+        h_full = jnp.asarray(self.step_s, dtype)
+        t_max = jnp.asarray(self.num_steps * self.step_s, dtype)
+        # Each event takes one iteration: contacts, skids turning into rolls, the planes, the
+        # apex, the line; a flight with more than this many ends early (``contact-limit``).
+        iterations = self.num_steps + world.max_contacts + num_planes + 6
+        offsets = affine_offsets(world, planes)
+        prisms = world_prisms(world)
+        ellipses = world.frame.shape == "elliptical"
+        stage_a = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype)
+        # Dense output of classical RK4 (Hairer, Norsett & Wanner, Solving ODEs I, II.6):
+        # y(s) = y0 + h sum_i b_i(s) k_i, third order, exact for the vacuum's parabolas;
+        # as power-series coefficients in s (rows) of the stages (columns).
+        dense = jnp.asarray([[1.0, 0.0, 0.0, 0.0], [-1.5, 1.0, 1.0, -0.5],
+                             [2.0 / 3.0, -2.0 / 3.0, -2.0 / 3.0, 2.0 / 3.0]], dtype)
+
+        def stages(y, d, h):
+            def f(state):
+                return world_field(model, world, state, d.mode, d.direction)
+
+            if self.unroll_stages:
+                k1 = f(y)
+                k2 = f(y + 0.5 * h * k1)
+                k3 = f(y + 0.5 * h * k2)
+                return jnp.stack([k1, k2, k3, f(y + h * k3)])
+
+            def stage(k_prev, a):
+                k = f(y + a * h * k_prev)
+                return k, k
+
+            _, ks = jax.lax.scan(stage, jnp.zeros_like(y), stage_a)
+            return ks
+
+        def affine_g(theta, coeffs):
+            # The selected affine event's value and slope in the step fraction: a cubic.
+            g0, a1, a2, a3 = coeffs
+            return (g0 + theta * (a1 + theta * (a2 + theta * a3)),
+                    a1 + theta * (2.0 * a2 + theta * 3.0 * a3))
+
+        def solid_g(theta, pos, solid):
+            # The selected solid's r - distance along the step, and its outward normal.
+            p = pos[0] + theta * (pos[1] + theta * (pos[2] + theta * pos[3]))
+            dp = pos[1] + theta * (2.0 * pos[2] + theta * 3.0 * pos[3])
+            distance, normal = prism_distance(p, *solid, ellipses=ellipses)
+            return world.ball_radius_m - distance, -dot3(normal, dp), normal
+
+        def step(carry, _):
+            t, y, d = carry
+            alive = (d.mode != ENDED) & (t < t_max - 1e-12)
+            h = jnp.maximum(jnp.minimum(h_full, t_max - t), 0.0)
+            ks = stages(y, d, h)
+            # Power-series coefficients of the state in the step fraction s: C[0] + ...
+            coeff = jnp.concatenate([y[None], h * (dense @ ks)])
+            y1 = jnp.sum(coeff, axis=0)
+            lin = jax.vmap(lambda c: affine_linear(world, planes, d.direction, c))(coeff)
+            g0 = lin[0] + offsets
+            g1 = g0 + lin[1] + lin[2] + lin[3]
+            active = affine_active(world, d, y) & alive
+            # A step that starts on an event's zero, moving away (just bounced), may meet it
+            # again inside the step: its root there is the cubic's other one, beyond the
+            # parabola's minimum (the lower end of its bracket).
+            restart = (jnp.abs(g0) <= 1e-12) & (lin[1] < 0.0) & (lin[2] > 0.0)
+            cand_a = active & (g1 > 0.0) & ((g0 < 0.0) | (g0 == 0.0) & (lin[1] >= 0.0) | restart)
+            est_return = jnp.clip(-lin[1] / jnp.where(restart, lin[2], 1.0), 0.0, 1.0)
+            est_a = jnp.where(restart, est_return, g0 / jnp.where(cand_a, g0 - g1, 1.0))
+            lo_a = jnp.where(restart, 0.5 * est_return, 0.0)
+            # Order them by their roots, not their chords: a few Newton steps on every cubic
+            # (two events in one step, the line and a bounce just past it, were taken in
+            # the wrong order by the chord and the line then never seen again).
+            cubic = jax.lax.stop_gradient(jnp.stack([g0, lin[1], lin[2], lin[3]]))
+            for _ in range(3):
+                value, slope = affine_g(est_a, cubic)
+                refined = est_a - value / jnp.where(slope == 0.0, 1.0, slope)
+                est_a = jnp.where((refined >= lo_a) & (refined <= 1.0), refined, est_a)
+            # Events the ball is already past where the step starts (it met another first
+            # at the end of the last step: a bounce taking it over the line, a post sending
+            # it over a touch line): they happen there.
+            late = active & (g0 > 0.0) & jnp.zeros(num_affine, bool).at[
+                jnp.asarray([E_GROUND, E_LINE, E_TOUCH_RIGHT, E_TOUCH_LEFT])].set(True)
+            late = late & ((jnp.arange(num_affine) != E_GROUND) | (y[5] < 0.0))
+            cand_a = cand_a | late
+            est_a = jnp.where(late, 0.0, est_a)
+            lo_a = jnp.where(late, 0.0, lo_a)
+            pos = coeff[:, :3]
+
+            def position(s):
+                return pos[0] + s * (pos[1] + s * (pos[2] + s * pos[3]))
+
+            probe = piece_probe(world, y[:3], y1[:3], prisms)
+            # One vectorised evaluation of the solids at the step's ends and probes.
+            points = jnp.stack([jnp.broadcast_to(y[:3], (num_pieces, 3)),
+                                jnp.broadcast_to(y1[:3], (num_pieces, 3)),
+                                jax.vmap(position)(probe)])
+            (q0, q1, qp), (n0, _, _) = jax.vmap(lambda p: piece_values(world, p, prisms))(points)
+            hi_q = jnp.where(q1 > 0.0, 1.0, probe)
+            top_q = jnp.where(q1 > 0.0, q1, qp)
+            # A step that starts overlapping a solid while moving into it (a contact the
+            # probes missed on an earlier step): the contact is where it starts.
+            pressing = alive & (q0 > 0.0) & (dot3(n0, y[None, 3:6]) < 0.0)
+            cand_q = alive & (q0 <= 0.0) & (top_q > 0.0) | pressing
+            est_q = jnp.where(pressing, 0.0, hi_q * q0 / jnp.where(cand_q, q0 - top_q, 1.0))
+            est_a = jnp.where(cand_a, est_a, jnp.inf)
+            est_q = jnp.where(cand_q, est_q, jnp.inf)
+            # The earliest affine event and the earliest solid are located apart (two roots,
+            # one loop): ordering them by their linear estimates alone let a plane that came
+            # later hide a post (the distance to a post is far from linear on a step).
+            event_a, event_q = jnp.argmin(est_a), jnp.argmin(est_q)
+            first_a, first_q = jnp.min(est_a), jnp.min(est_q)
+            hit_a, hit_q = jnp.isfinite(first_a), jnp.isfinite(first_q)
+            pick_a = jnp.arange(num_affine) == event_a
+            pick_q = jnp.arange(num_pieces) == event_q
+            sel = [jnp.sum(jnp.where(pick_a, row, 0.0)) for row in (g0, lin[1], lin[2], lin[3])]
+            upper_q = jnp.where(jnp.any(pick_q & pressing), 0.0,
+                                jnp.sum(jnp.where(pick_q, hi_q, 0.0)))
+            lower_a = jnp.sum(jnp.where(pick_a, lo_a, 0.0))
+            solid = select_prism(prisms, event_q)
+            lower = jnp.stack([lower_a, jnp.zeros_like(lower_a)])
+            upper = jnp.stack([jnp.ones_like(upper_q), upper_q])
+
+            # Safeguarded Newton (a bisection step whenever Newton would leave the bracket),
+            # for both roots at once. Each iteration starts from a constant s: the last one's
+            # derivative is then the implicit -dg/g' at the root, the event time's
+            # sensitivity.
+            def safeguarded(_, carry):
+                lo, hi, s, _ = carry
+                s = jax.lax.stop_gradient(s)
+                g_a, dg_a = affine_g(s[0], sel)
+                g_q, dg_q, normal = solid_g(s[1], pos, solid)
+                g, dg = jnp.stack([g_a, g_q]), jnp.stack([dg_a, dg_q])
+                g_c = jax.lax.stop_gradient(g)
+                lo, hi = jnp.where(g_c <= 0.0, s, lo), jnp.where(g_c > 0.0, s, hi)
+                s_new = s - g / jnp.where(dg == 0.0, 1.0, dg)
+                inside = (s_new >= lo) & (s_new <= hi)
+                return lo, hi, jnp.where(inside, s_new, 0.5 * (lo + hi)), normal
+
+            start = jnp.clip(jnp.where(jnp.stack([hit_a, hit_q]),
+                                       jnp.stack([first_a, first_q]), 0.0), lower, upper)
+            # (The affine root starts Newton-refined and a solid's from its chord: four
+            # iterations take both to round-off; the last carries the derivative.)
+            _, _, roots, normal = jax.lax.fori_loop(
+                0, min(self.newton_iterations, 4), safeguarded,
+                (lower, upper, start, jnp.zeros(3, dtype)))
+            use_q = hit_q & (~hit_a | (roots[1] < roots[0]))
+            hit = hit_a | hit_q
+            event = jnp.where(use_q, num_affine + event_q, event_a)
+            s = jnp.where(use_q, roots[1], roots[0])
+            s = jnp.where(hit, s, 1.0)
+            y_event = coeff[0] + s * (coeff[1] + s * (coeff[2] + s * coeff[3]))
+            rate = (coeff[1] + s * (2.0 * coeff[2] + s * 3.0 * coeff[3])) / jnp.where(
+                h > 0.0, h, 1.0)
+            t_event = t + s * h
+            y_new, d_new, logged = act(world, planes, d, event, t_event, y_event, rate, normal)
+            # The deepest point is a measurement, not something to differentiate.
+            top = _cubic_max(*jax.lax.stop_gradient(coeff[:, 1]), jax.lax.stop_gradient(s))
+            top = jnp.where(alive, jnp.maximum(d.max_y, top), d.max_y)
+            acted = alive & hit
+            y_out = jnp.where(acted, y_new, jnp.where(alive, y1, y))
+            t_out = jnp.where(acted, t_event, jnp.where(alive, t + h, t))
+            d_out = jax.tree.map(lambda new, old: jnp.where(acted, new, old), d_new, d)
+            d_out = d_out._replace(max_y=top)
+            logged = logged._replace(acted=acted)
+            out = (logged, (jnp.where(alive, t_out, jnp.nan), y_out) if save_samples else None)
+            return (t_out, y_out, d_out), out
+
+        init = (jnp.zeros((), dtype), y0, initial_discrete(world, y0, num_planes))
+        (t_end, y_end, d), (log, out) = jax.lax.scan(step, init, None, length=iterations)
+        if save_samples:
+            sample_t, samples = out
+        else:
+            sample_t, samples = jnp.zeros((0,), dtype), jnp.zeros((0, 9), dtype)
+        sol = solution_from_log(d, log, y0, t_end, y_end, sample_t, samples, num_planes,
+                                world.max_contacts)
+        # Out of iterations before t_max: more events than the static budget.
+        short = (d.mode != ENDED) & (t_end < t_max - 1e-9)
+        return sol._replace(end_reason=jnp.where(short, CONTACT_LIMIT, sol.end_reason))
 

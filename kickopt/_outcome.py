@@ -1,4 +1,11 @@
-"""Law 10 judgement of a flight: outcome class, signed margin, woodwork and wall checks."""
+"""Law 10 judgement of a flight: outcome class, signed margin, woodwork and wall checks.
+
+The outcome is decided on the whole integrated flight (:func:`classify_flight`): the
+integrators stop the ball at the frame, the net, the wall and the ground, and note where the
+ball centre first reaches ``y = r``, inside the goal or not. The clean-entry geometry below
+(:func:`opening_margin`, :func:`woodwork_distances`) is what the solver plans for: the whole
+ball over the line touching neither post nor bar.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +16,20 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from ._frame import piece_distances
 from ._scenario import Scenario, Wall
+from ._world import BAR, GOAL_SCORED, OUT, RIGHT_POST, SIDE_NETTING, WALL
 
 
 class Outcome(enum.IntEnum):
     """How a kick ends (DESIGN.md, Law 10)."""
 
     GOAL = 0  # whole ball over the whole line, between the posts and under the bar
-    WOODWORK = 1  # the ball meets a post or the bar while crossing the line
-    WIDE = 2  # behind the goal line outside the posts (side netting included)
-    OVER = 3  # over the bar
-    SHORT = 4  # lands (or t_max passes) before reaching the goal line
-    BLOCKED = 5  # hits the wall
+    WOODWORK = 1  # meets a post or the bar and does not go in
+    WIDE = 2  # wholly over the goal line beside the goal (side netting included)
+    OVER = 3  # wholly over the goal line over the bar
+    SHORT = 4  # never wholly over the goal line (stops, goes out over a touch line, t_max)
+    BLOCKED = 5  # meets the wall
 
     @property
     def label(self) -> str:
@@ -72,14 +81,6 @@ def centre_past_line(
     return position_m + tau * velocity_mps + 0.5 * tau * tau * accel
 
 
-def _box_distance(points, lo, hi):
-    # Signed: minus the depth inside a box, so that a path through a post still has a
-    # gradient pointing out of it; the floor keeps the derivative finite on the surface.
-    gap = jnp.maximum(lo - points, points - hi)
-    outside = jnp.sqrt(jnp.sum(jnp.maximum(gap, 0.0) ** 2, axis=-1) + 1e-18)
-    return jnp.where(jnp.all(gap <= 0.0, axis=-1), jnp.max(gap, axis=-1), outside)
-
-
 def woodwork_distances(
     position_m: Float[Array, "3"],
     velocity_mps: Float[Array, "3"],
@@ -91,10 +92,10 @@ def woodwork_distances(
     The path through the slab ``-w_line - r <= y <= r`` is the second-order expansion about
     the crossing, ``p + v τ + a τ²/2`` with ``τ`` from ``(-w_line - r)/v_y`` to ``r/v_y``:
     a ball that grazes the line travels metres inside that slab, and gravity bends it by
-    decimetres there (exact for the vacuum model). Posts and bar are boxes ``w_line`` thick
-    behind the inner faces ``x = ±W/2`` and the underside ``z = H``. Distance to a convex box
-    is convex along a line and nearly so along this short arc, so a golden-section search per
-    box finds its minimum (to about a micrometre).
+    decimetres there (exact for the vacuum model). The posts and bar are the scenario's
+    frame (:func:`kickopt._frame.piece_distances`, round by default). Distance to a convex
+    solid is convex along a line and nearly so along this short arc, so a golden-section
+    search per piece finds its minimum (to about a micrometre).
 
     Arguments:
         position_m: ball centre where it crosses ``y = 0``.
@@ -107,33 +108,19 @@ def woodwork_distances(
         the bar, m; the ball touches the woodwork where one is below the radius.
     """
     r, d = scenario.ball_radius_m, scenario.line_width_m
-    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    zero = jnp.zeros_like(half)
-    lo = jnp.stack(
-        [
-            jnp.stack([half, -d, zero]),
-            jnp.stack([-half - d, -d, zero]),
-            jnp.stack([-half - d, -d, height]),
-        ]
-    )
-    hi = jnp.stack(
-        [
-            jnp.stack([half + d, zero, height + d]),
-            jnp.stack([-half, zero, height + d]),
-            jnp.stack([half + d, zero, height + d]),
-        ]
-    )
     accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
+    frame = scenario.frame
 
-    def dist(tau):  # tau: (3,) one time offset per box
-        tau = tau[:, None]
-        return _box_distance(position_m + tau * velocity_mps + 0.5 * tau * tau * accel, lo, hi)
+    def dist(tau):  # tau: (3,) one time offset per piece
+        points = position_m + tau[:, None] * velocity_mps + 0.5 * (tau * tau)[:, None] * accel
+        return jnp.stack([piece_distances(points[i], frame, only=i) for i in range(3)])
 
     ratio = 0.5 * (math.sqrt(5.0) - 1.0)
     tau_front, tau_back = (-d - r) / velocity_mps[1], r / velocity_mps[1]
     a = jnp.full((3,), tau_front)
     b = jnp.full((3,), tau_back)
     c, e = b - ratio * (b - a), a + ratio * (b - a)
+
     def golden_step(_, carry):
         a, b, c, e, fc, fe = carry
         left = fc < fe
@@ -190,6 +177,35 @@ def wall_clearance(position_m: Float[Array, 3], wall: Wall, radius_m) -> Float[A
     return jnp.where((du <= 0.0) & (dz <= 0.0), inside, outside) - radius_m
 
 
+def classify_flight(sol, scenario: Scenario) -> Int[Array, ""]:
+    """The :class:`Outcome` of a whole flight (a :class:`kickopt.Solution` with contacts).
+
+    In order: the wall met (blocked); the whole ball behind the line inside the goal at any
+    time, in off the frame or the ground included (goal); the frame met (woodwork); the
+    side netting met from outside, or the whole ball over the line beside the goal (wide);
+    over it, above the bar (over); else never wholly over the line (short).
+
+    Arguments:
+        sol: the integrator's solution, integrated with the scenario's world.
+        scenario: the scenario.
+
+    Returns:
+        Integer outcome code.
+    """
+    surfaces = sol.contact_surface
+    blocked = jnp.any(surfaces == WALL)
+    woodwork = jnp.any((surfaces >= RIGHT_POST) & (surfaces <= BAR))
+    side_netting = jnp.any(surfaces == SIDE_NETTING)
+    out = sol.decision == OUT
+    line = jnp.where(out, sol.line_state[:3], 0.0)
+    beside = jnp.abs(line[0]) >= scenario.frame.side_net_x_m
+    return jnp.select(
+        [blocked, sol.decision == GOAL_SCORED, woodwork, side_netting | (out & beside), out],
+        [Outcome.BLOCKED, Outcome.GOAL, Outcome.WOODWORK, Outcome.WIDE, Outcome.OVER],
+        Outcome.SHORT,
+    )
+
+
 def classify(
     crossed: Bool[Array, ""],
     position_m: Float[Array, 3],
@@ -198,7 +214,9 @@ def classify(
     scenario: Scenario,
     accel_mps2: Float[Array, "3"] | None = None,
 ) -> Int[Array, ""]:
-    """The :class:`Outcome` code of a flight.
+    """The :class:`Outcome` of a contact-free flight (one that ends at its first ground
+    contact: what the solver plans on and the batched evaluations use), from its goal-plane
+    crossing: a goal only as a clean entry.
 
     Arguments:
         crossed: whether the ball centre crossed the goal plane ``y = 0`` before landing.
@@ -211,17 +229,19 @@ def classify(
         Integer outcome code.
     """
     r = scenario.ball_radius_m
+    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
     # Law 10: the whole ball must pass the whole line, i.e. the centre reaches y = r.
     accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
     behind = centre_past_line(position_m, velocity_mps, r, accel)
-    clean = (jnp.abs(behind[0]) <= 0.5 * scenario.goal_width_m - r) & (
-        behind[2] <= scenario.goal_height_m - r
-    )
+    # A clean entry crosses y = 0 between the posts' inner faces and under the bar (beyond
+    # them the ball overlaps the woodwork): this also keeps grazing paths (v_y -> 0, whose
+    # expansion to y = r lands anywhere) from being judged goals far from the goal.
+    mouth = (jnp.abs(position_m[0]) < half) & (position_m[2] < height)
+    clean = mouth & (jnp.abs(behind[0]) <= half - r) & (behind[2] <= height - r)
     touches = woodwork_distance(position_m, velocity_mps, scenario, accel) < r
-    outside_posts = jnp.abs(position_m[0]) > 0.5 * scenario.goal_width_m
-    code = jnp.select(
-        [wall_gap_m < 0.0, ~crossed, touches, clean, outside_posts],
+    outside_posts = jnp.abs(position_m[0]) > half
+    return jnp.select(
+        [wall_gap_m < 0.0, ~crossed, touches & mouth, clean, outside_posts],
         [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
         Outcome.OVER,
     )
-    return code

@@ -28,7 +28,7 @@ _INTEGRATOR = RK4(step_s=0.02, t_max_s=4.0)
 def _batch(kicks, scenario, model):
     # Chunked (and sharded): a plain vmap over 10^5 kicks streams through memory.
     f = simulate_batch(kicks, scenario, model, _INTEGRATOR)
-    return f.outcome, f.crossing_position_m, f.end_position_m
+    return f.outcome, f.crossing_position_m, f.landing_position_m
 
 
 def _run(speeds, elevations_deg, azimuths_deg, sidespins_rps, scenario, model):

@@ -70,7 +70,7 @@ def _outputs(flight):
 def _jacobian_unjitted(user_values, kick, model, scenario, integrator, names):
     def f(v):
         k, m = apply(kick, model, names, v)
-        out = _outputs(simulate_unjitted(k, scenario, m, integrator))
+        out = _outputs(simulate_unjitted(k, scenario, m, integrator, whole_flight=False))
         return out, out
 
     return jax.jacfwd(f, has_aux=True)(user_values)
@@ -157,7 +157,7 @@ def _tolerance_search_unjitted(user_values, spans, lo, hi, kick, model, scenario
 
     def outcome(v):
         k, m = apply(kick, model, names, v)
-        return simulate_unjitted(k, scenario, m, integrator).outcome
+        return simulate_unjitted(k, scenario, m, integrator, whole_flight=False).outcome
 
     base = outcome(user_values)
     axis = jnp.repeat(jnp.eye(p, dtype=user_values.dtype), 2, axis=0)

@@ -667,8 +667,8 @@ def search_problem(
     # The search needs the geometry only: a scenario without its names (static fields) lets
     # corners, penalties and futsal kicks share one compiled program.
     geometry = Scenario(name="search", preset="search", ball_position_m=scenario.ball_position_m,
-                        goal_width_m=scenario.goal_width_m, goal_height_m=scenario.goal_height_m,
-                        line_width_m=scenario.line_width_m, ball_radius_m=scenario.ball_radius_m,
+                        ball_radius_m=scenario.ball_radius_m, frame=scenario.frame,
+                        surface=scenario.surface, pitch_width_m=scenario.pitch_width_m,
                         wall=scenario.wall)
     problem = SearchProblem(
         free=as_array(free_mask), fixed=as_array(fixed_p), bounds=bounds,

@@ -217,7 +217,7 @@ def _evaluate(indices, sampler, kick, model, scenario, integrator):
 
     def one(v):
         k, m = apply(kick, model, sampler.names, v.astype(dtype))
-        return _outputs(simulate_unjitted(k, scenario, m, integrator))
+        return _outputs(simulate_unjitted(k, scenario, m, integrator, whole_flight=False))
 
     blocks = values.reshape(-1, BLOCK, values.shape[-1])
     out = jax.lax.map(jax.vmap(one), blocks)

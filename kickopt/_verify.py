@@ -31,19 +31,23 @@ ROOM_NAMES = ("post line", "bar", "right post", "left post", "bar")
 
 
 class Verification(NamedTuple):
-    """A kick as :func:`kickopt.simulate` judges it.
+    """A kick as :func:`kickopt.simulate` judges it, and as the solver planned it.
 
     Attributes:
-        flight: the flight.
+        flight: the whole flight (contacts included), as :func:`kickopt.simulate` judges it:
+            its outcome is the kick's.
         entry_margin_m: least room between the ball and the frame while it enters (negative:
-            it touches a post or the bar, or misses the opening), m; ``-inf`` without a
-            crossing.
+            it touches a post or the bar, or misses the opening), m, on the contact-free
+            path; ``-inf`` without a crossing.
         entry_rooms_m: the room to each part of the frame (:data:`ROOM_NAMES`), m.
+        planned: the contact-free flight (``whole_flight=False``) the solver plans on: its
+            crossing is where the kick was aimed, a post or the bar in the way or not.
     """
 
     flight: Flight
     entry_margin_m: Float[Array, ""]
     entry_rooms_m: Float[Array, " 5"]
+    planned: Flight
 
     def status(self, target: Target, scenario: Scenario, wall_clearance_m: float,
                clean: bool = True) -> SolveStatus:
@@ -56,7 +60,7 @@ class Verification(NamedTuple):
             wall_clearance_m: required gap over/around the wall, m.
             clean: whether a clean entry is required.
         """
-        f = self.flight
+        f = self.planned
         if not bool(f.crossed):
             return SolveStatus.MISSED
         x, _, z = (float(v) for v in np.asarray(f.crossing_position_m))
@@ -67,7 +71,7 @@ class Verification(NamedTuple):
             return SolveStatus.WALL
         if clean and float(self.entry_margin_m) < -ENTRY_TOLERANCE_M:
             return SolveStatus.NOT_CLEAN
-        if int(f.outcome) != Outcome.GOAL:
+        if int(self.flight.outcome) != Outcome.GOAL:
             return SolveStatus.NOT_A_GOAL
         return SolveStatus.SUCCESSFUL
 
@@ -77,7 +81,7 @@ class Verification(NamedTuple):
         index = int(np.argmin(np.asarray(self.entry_rooms_m)))
         name = ROOM_NAMES[index]
         if name in ("right post", "left post", "post line"):
-            x = float(np.asarray(self.flight.crossing_position_m)[0])
+            x = float(np.asarray(self.planned.crossing_position_m)[0])
             right = name == "right post" or (name == "post line" and x > 0)
             ball_x = float(np.asarray(scenario.ball_position_m)[0])
             if abs(ball_x) > 0.5:
@@ -88,7 +92,7 @@ class Verification(NamedTuple):
 
     def arrival_angle_deg(self) -> float:
         """Angle between the ball's path and the goal line where it crosses, deg."""
-        v = np.asarray(self.flight.crossing_velocity_mps)
+        v = np.asarray(self.planned.crossing_velocity_mps)
         return math.degrees(math.atan2(v[1], abs(v[0])))
 
 
@@ -119,9 +123,10 @@ def prefetch_verify(scenario: Scenario, model: AbstractModel, integrator: Abstra
 
 def _verify(kick, scenario, model, integrator, save_samples):
     flight = simulate_unjitted(kick, scenario, model, integrator, save_samples)
-    sol = flight.solution
+    planned = simulate_unjitted(kick, scenario, model, integrator, whole_flight=False)
+    sol = planned.solution
     state = jnp.where(sol.plane_crossed[0], sol.plane_state[0], sol.end_state)
     rate = jnp.where(sol.plane_crossed[0], sol.plane_rate[0], 0.0)
     rooms = entry_rooms(state[:3], state[3:6], scenario, rate[3:6])
-    rooms = jnp.where(flight.crossed, rooms, -jnp.inf)
-    return Verification(flight, jnp.min(rooms), rooms)
+    rooms = jnp.where(planned.crossed, rooms, -jnp.inf)
+    return Verification(flight, jnp.min(rooms), rooms, planned)

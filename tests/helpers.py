@@ -4,7 +4,10 @@ import json
 import math
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
+
+import kickopt as ko
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -44,3 +47,31 @@ def seed_corner_reference(speed):
     landed = sol.t_events[1].size > 0
     end = sol.y_events[1][0][:3] if landed else sol.y[:3, -1]
     return sol.y_events[0][0][:3], float(sol.t_events[0][0]), end, landed
+
+
+G = 9.81
+
+
+def aimed_vacuum_kick(scenario, x, z, t=0.5):
+    """A drag-free kick whose contact-free centre path crosses y = 0 at (x, z) after t s."""
+    x0, y0, z0 = (float(v) for v in scenario.ball_position_m)
+    vx, vy, vz = (x - x0) / t, -y0 / t, (z - z0 + 0.5 * G * t * t) / t
+    return kick_with_velocity(scenario, (vx, vy, vz))
+
+
+def kick_with_velocity(scenario, velocity):
+    """The kick (no spin) that launches the ball with this velocity (m/s)."""
+    x0, y0, _ = (float(v) for v in scenario.ball_position_m)
+    vx, vy, vz = velocity
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    # Azimuth from the line ball -> goal centre, positive (clockwise) towards +x.
+    azimuth = math.atan2(-y0, -x0) - math.atan2(vy, vx)
+    return ko.Kick(jnp.asarray(speed), jnp.asarray(math.asin(vz / speed)),
+                   jnp.asarray(azimuth))
+
+
+def vacuum_path(start, velocity, t):
+    """Drag-free positions at times ``t`` (numpy)."""
+    t = np.asarray(t, dtype=float)[..., None]
+    start, velocity = np.asarray(start, float), np.asarray(velocity, float)
+    return start + velocity * t + 0.5 * np.array([0.0, 0.0, -G]) * t * t

@@ -35,7 +35,14 @@ def test_json_contract_and_round_trip_with_the_api(capsys):
     assert report["outcome"] == "goal"
     assert set(report["crossing"]) == {"t", "x", "y", "z"}
     assert set(report["apex"]) == {"t", "x", "y", "z"}
-    assert set(report["landing"]) == {"t", "x", "y"}
+    # Into the net without touching the ground: no landing; the flight ends in the net.
+    assert report["landing"] is None
+    assert set(report["end"]) == {"t", "x", "y", "z", "reason"}
+    assert report["end"]["reason"] == "in-net" and report["outcome_detail"] == "clean"
+    assert [c["surface"] for c in report["contacts"]] == ["net"]
+    assert set(report["contacts"][0]) == {"t", "surface", "part", "position", "velocity_in",
+                                          "velocity_out", "spin_out"}
+    assert report["depth_past_line_m"] > 0
     assert report["kick"]["speed_mps"] == 25.0 and report["kick"]["sidespin_rps"] == 3.0
     assert (report["model"], report["integrator"]) == ("aero", "rk4")
     import kickopt as ko
@@ -43,14 +50,30 @@ def test_json_contract_and_round_trip_with_the_api(capsys):
     flight = ko.simulate(ko.Kick.from_cli_units(25.0, 8.0, 5.0, 3.0, 0.0), ko.penalty())
     assert report["crossing"]["x"] == pytest.approx(float(flight.crossing_position_m[0]))
     assert report["crossing"]["z"] == pytest.approx(float(flight.crossing_position_m[2]))
+    assert report["end"]["y"] == pytest.approx(float(flight.end_position_m[1]))
+    assert report["depth_past_line_m"] == pytest.approx(float(flight.depth_past_line_m))
+
+
+def test_skidding_penalty_and_a_contact_in_words(capsys):
+    # The reported kick: low, it skids in off the grass (a goal), and the table says how.
+    code, out, err = run(capsys, "simulate", "--scenario", "penalty", "--speed", "25",
+                         "--elevation", "1", "--azimuth", "5")
+    assert code == 0, err
+    assert "GOAL, along the ground" in out and "contact, ground" in out
+    code, out, err = run(capsys, "simulate", "--scenario", "penalty", "--speed", "0",
+                         "--elevation", "-90", "--from", "0.5,0.6", "--json")
+    report = json.loads(out)
+    assert code == 0, err
+    assert report["outcome"] == "goal" and report["end"]["reason"] == "stopped"
 
 
 def test_short_kick_has_null_crossing(capsys):
     code, out, _ = run(capsys, "simulate", "--scenario", "futsal-second-penalty", "--speed",
-                       "6", "--elevation", "5", "--json")
+                       "3", "--elevation", "5", "--json")
     report = json.loads(out)
     assert code == 0 and report["crossing"] is None and report["outcome"] == "short"
     assert report["speed_at_crossing_mps"] is None
+    assert report["end"]["reason"] == "stopped" and report["depth_past_line_m"] < 0
 
 
 def test_table_and_plot(capsys, tmp_path):
@@ -77,7 +100,7 @@ def test_seed_corner_output_flags_the_implied_radius(capsys):
     "argv,flag",
     [
         (["--speed", "-3"], "--speed"),
-        (["--speed", "0"], "--speed"),
+        (["--elevation", "-91"], "--elevation"),
         (["--elevation", "90"], "--elevation"),
         (["--elevation", "-95"], "--elevation"),
         (["--elevation", "nan"], "--elevation"),
@@ -87,7 +110,8 @@ def test_seed_corner_output_flags_the_implied_radius(capsys):
         (["--scenario", "throw-in"], "--scenario"),
         (["--from", "1,2,3,4"], "--from"),
         (["--from", "a,b"], "--from"),
-        (["--from", "0,5"], "y < 0"),
+        (["--from", "0,5"], "out of play"),
+        (["--surface", "ice"], "--surface"),
         (["--scenario", "futsal-penalty", "--preset", "football"], "--preset futsal"),
         (["--scenario", "free-kick", "--wall-height", "7"], "--wall-height"),
         (["--plot", "out.jpg"], "--plot"),

@@ -42,10 +42,20 @@ def test_vacuum_crossing_matches_closed_form(integrator, kick, start):
     assert abs(float(flight.crossing_t_s) - t) < 1e-9
     assert abs(float(flight.crossing_position_m[0]) - x) < 1e-9
     assert abs(float(flight.crossing_position_m[2]) - z) < 1e-9
-    # Landing (centre back at z = r) and apex in closed form too.
+    # The apex in closed form too.
     vz = kick[0] * math.sin(math.radians(kick[1]))
-    assert abs(float(flight.end_t_s) - 2 * vz / G) < 1e-9
     assert abs(float(flight.apex_position_m[2]) - (start[2] + vz * vz / (2 * G))) < 1e-9
+
+
+@pytest.mark.parametrize("integrator", [ko.RK4(), ko.Diffrax()], ids=["rk4", "diffrax"])
+def test_vacuum_landing_matches_closed_form(integrator):
+    # A ball that lands short: its first ground contact (centre back at z = r).
+    scenario = ko.spot("football", (0.0, -40.0))
+    flight = ko.simulate(ko.Kick.from_cli_units(15.0, 30.0, 0.0), scenario, ko.Vacuum(),
+                         integrator)
+    vy, vz = 15.0 * math.cos(math.radians(30.0)), 15.0 * math.sin(math.radians(30.0))
+    assert abs(float(flight.landing_t_s) - 2 * vz / G) < 1e-9
+    assert abs(float(flight.landing_position_m[1]) - (-40.0 + vy * 2 * vz / G)) < 1e-9
 
 
 def _aero_reference(model, y0, y_plane=0.0):

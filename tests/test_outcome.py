@@ -27,26 +27,41 @@ def aimed_vacuum_kick(scenario, x, z, t=0.5):
         (0.0, 1.0, ko.Outcome.GOAL),
         (3.50, 1.0, ko.Outcome.GOAL),  # 5 cm inside the post's clean-entry limit
         (-3.50, 2.30, ko.Outcome.GOAL),
-        (3.60, 1.0, ko.Outcome.WOODWORK),  # the ball's surface reaches the inner face
-        (-3.85, 1.0, ko.Outcome.WOODWORK),  # centre outside the face, still meets the post
-        (3.95, 1.0, ko.Outcome.WIDE),  # side netting: past the post, never a goal
-        (0.5, 2.40, ko.Outcome.WOODWORK),  # the bar
-        (0.5, 2.70, ko.Outcome.OVER),
+        (3.95, 1.0, ko.Outcome.WIDE),  # past the post: wholly over the line beside the goal
+        (0.5, 2.75, ko.Outcome.OVER),
         (5.5, 2.9, ko.Outcome.WIDE),
     ],
 )
-def test_law_10_outcomes(x, z, expected):
+def test_law_10_outcomes_of_clean_paths(x, z, expected):
+    # Paths that meet nothing on the way: the crossing is where the kick was aimed.
     scenario = ko.penalty()
     flight = ko.simulate(aimed_vacuum_kick(scenario, x, z), scenario, ko.Vacuum())
     assert float(flight.crossing_position_m[0]) == pytest.approx(x, abs=1e-9)
     assert float(flight.crossing_position_m[2]) == pytest.approx(z, abs=1e-9)
+    first = float(flight.contact_t_s[0]) if int(flight.contact_count) else math.inf
+    assert first > float(flight.crossing_t_s)
     assert ko.Outcome(int(flight.outcome)) is expected
 
 
 @pytest.mark.parametrize(
+    "x,z,expected,part",
+    [
+        (-3.85, 1.0, ko.Outcome.WOODWORK, 2),  # centre outside the face: off the post and out
+        (0.5, 2.45, ko.Outcome.WOODWORK, 3),  # into the bar's face: back out
+    ],
+)
+def test_frame_deflects_and_out_is_woodwork(x, z, expected, part):
+    scenario = ko.penalty()
+    flight = ko.simulate(aimed_vacuum_kick(scenario, x, z), scenario, ko.Vacuum())
+    assert int(flight.contact_count) >= 1 and int(flight.contact_surface[0]) == part
+    assert ko.Outcome(int(flight.outcome)) is expected
+    assert float(flight.depth_past_line_m) < 0.0
+
+
+@pytest.mark.parametrize(
     "x,z,margin",
-    [(0.0, 1.0, 1.33), (3.50, 1.0, 0.05), (3.95, 1.0, -0.40), (0.0, 2.63, -0.30),
-     (3.85, 2.63, -0.3 * math.sqrt(2.0))],
+    [(0.0, 1.0, 1.33), (3.50, 1.0, 0.05), (3.95, 1.0, -0.40), (0.0, 2.75, -0.42),
+     (4.0, 2.7, -math.hypot(0.45, 0.37))],
 )
 def test_margin_is_signed_distance_to_the_clean_opening(x, z, margin):
     scenario = ko.penalty()
@@ -56,11 +71,14 @@ def test_margin_is_signed_distance_to_the_clean_opening(x, z, margin):
 
 def test_short_kick_never_reaches_the_line():
     scenario = ko.penalty()
-    flight = ko.simulate(ko.Kick.from_cli_units(8.0, 10.0, 0.0), scenario)
+    flight = ko.simulate(ko.Kick.from_cli_units(4.0, 10.0, 0.0), scenario)
     assert ko.Outcome(int(flight.outcome)) is ko.Outcome.SHORT
     assert not bool(flight.crossed) and bool(flight.landed)
-    assert float(flight.margin_m) == pytest.approx(float(flight.end_position_m[1]))
+    # It rolls towards the goal and stops: the largest y it reached is where it stopped.
+    assert ko.END_REASONS[int(flight.end_reason)] == "stopped"
+    assert float(flight.margin_m) == pytest.approx(float(flight.end_position_m[1]), abs=1e-9)
     assert float(flight.margin_m) < 0
+    assert float(flight.depth_past_line_m) == pytest.approx(float(flight.margin_m) - 0.11)
 
 
 def test_wall_blocks_a_low_free_kick_and_a_high_one_clears_it():
@@ -112,22 +130,41 @@ def test_futsal_goal_and_corner_positions():
 
 
 def test_bad_scenarios_raise_one_line_errors():
-    with pytest.raises(ValueError, match="y < 0"):
+    with pytest.raises(ValueError, match="out of play"):
         ko.spot("football", (0.0, 3.0))
+    with pytest.raises(ValueError, match="overlaps the goal frame"):
+        ko.spot("football", (3.70, -0.06, 1.0))  # inside the right post
     with pytest.raises(ValueError, match="wall"):
         ko.free_kick("football", (0.0, -8.0))
     with pytest.raises(ValueError, match="unknown preset"):
         ko.get_preset("rugby")
 
 
+def _round_woodwork_distance(points, half=3.66, height=2.44, w=0.12):
+    """Distance to round 12 cm posts and bar, written out in numpy (flat-ended cylinders)."""
+    radius = 0.5 * w
+
+    def cylinder(section, along, half_length):
+        s = np.linalg.norm(section, axis=-1) - radius
+        a = np.abs(along) - half_length
+        inside = (s <= 0) & (a <= 0)
+        return np.where(inside, np.maximum(s, a),
+                        np.hypot(np.maximum(s, 0.0), np.maximum(a, 0.0)))
+
+    post_z = 0.5 * (height + w)
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    right = cylinder(np.stack([x - (half + radius), y + radius], -1), z - post_z, post_z)
+    left = cylinder(np.stack([x + (half + radius), y + radius], -1), z - post_z, post_z)
+    bar = cylinder(np.stack([z - (height + radius), y + radius], -1), x, half + w)
+    return np.stack([right, left, bar], -1)
+
+
 def test_woodwork_distance_matches_brute_force_sampling():
-    from kickopt._outcome import _box_distance, woodwork_distance
+    from kickopt._outcome import woodwork_distances
 
     scenario = ko.penalty()
     rng = np.random.default_rng(4)
-    r, d, half, h = 0.11, 0.12, 3.66, 2.44
-    lo = np.array([[half, -d, 0], [-half - d, -d, 0], [-half - d, -d, h]])
-    hi = np.array([[half + d, 0, h + d], [-half, 0, h + d], [half + d, 0, h + d]])
+    r, d = 0.11, 0.12
     for i in range(30):
         p = np.array([rng.uniform(-4.2, 4.2), 0.0, rng.uniform(0.1, 2.9)])
         v = np.array([rng.uniform(-15, 15), rng.uniform(1.5, 30), rng.uniform(-5, 5)])
@@ -135,9 +172,10 @@ def test_woodwork_distance_matches_brute_force_sampling():
         a = np.zeros(3) if i < 10 else np.array([rng.uniform(-8, 8), rng.uniform(-8, 0), -9.81])
         tau = np.linspace((-d - r) / v[1], r / v[1], 20001)[:, None]
         pts = p + tau * v + 0.5 * tau * tau * a
-        brute = np.asarray(_box_distance(pts[:, None, :], lo[None], hi[None])).min()
-        got = float(woodwork_distance(jnp.asarray(p), jnp.asarray(v), scenario, jnp.asarray(a)))
-        assert got == pytest.approx(brute, abs=2e-5)
+        brute = _round_woodwork_distance(pts).min(axis=0)
+        got = np.asarray(woodwork_distances(jnp.asarray(p), jnp.asarray(v), scenario,
+                                            jnp.asarray(a)))
+        np.testing.assert_allclose(got, brute, atol=2e-5)
 
 
 def test_grazing_entry_path_is_bent_by_gravity():

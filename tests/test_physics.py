@@ -25,8 +25,9 @@ def test_drag_shortens_range():
     kick = ko.Kick.from_cli_units(22.0, 25.0, 0.0)
     vac = ko.simulate(kick, scenario, ko.Vacuum())
     air = ko.simulate(kick, scenario, ko.default_model(scenario))
-    assert not bool(air.crossed) and not bool(vac.crossed)
-    assert float(air.end_position_m[1]) < float(vac.end_position_m[1]) - 5.0
+    # Where each first lands (the flight goes on, bouncing and rolling, after that).
+    assert float(air.landing_position_m[1]) < float(vac.landing_position_m[1]) - 5.0
+    assert float(vac.landing_position_m[1]) < 0.0
 
 
 def test_positive_sidespin_curls_left():

@@ -174,6 +174,9 @@ def test_corner_top_corner_is_a_region_and_its_exact_point_is_not_a_clean_goal(c
     # The exact point 0.16 m inside the far post and bar, target alone (no clean-entry
     # constraint): it is hit, but the ball clips the frame on the way in.
     res = k.solve(scenario, (3.5, 2.28), model, entry_clearance_m=None)
+    crossed, position, _, _ = _solve.contact_free_crossing(res.kick, scenario, model, k.RK4())
+    assert bool(crossed)
+    assert math.hypot(float(position[0]) - 3.5, float(position[2]) - 2.28) <= 1e-3
     flight = k.simulate(res.kick, scenario, model)
     assert _crossing_miss(flight, (3.5, 2.28)) <= 1e-3
     assert int(flight.outcome) != k.Outcome.GOAL

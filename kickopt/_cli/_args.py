@@ -164,6 +164,13 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wall-offset", type=finite, default=0.0, metavar="M",
                    help="free kick: shift the wall along itself, m, positive towards +x; by "
                         "default its outer end is on the line ball -> near post, -10 to 10")
+    p.add_argument("--surface", choices=("grass", "turf", "futsal-court"), default=None,
+                   help="the ground the ball bounces, skids and rolls on (default grass for "
+                        "football, futsal-court for futsal)")
+    p.add_argument("--frame-shape", choices=("round", "square", "rectangular", "elliptical"),
+                   default="round",
+                   help="cross-section of the posts and bar (Law 1); rectangular and "
+                        "elliptical are 12 cm wide by 10 cm deep (8 by 6 cm for futsal)")
     p.add_argument("--model", choices=("aero", "seed-corner", "vacuum"), default=None,
                    help="flight model (default aero, or the --model-file's)")
     p.add_argument("--model-file", default=None, metavar="FILE.json",
@@ -197,21 +204,34 @@ def build_scenario(args: argparse.Namespace):
     if args.pitch_width is not None and args.scenario != "corner":
         raise CliError("--pitch-width applies to --scenario corner only")
     try:
+        ground = {"frame": _frame(preset, getattr(args, "frame_shape", "round")),
+                  "surface": getattr(args, "surface", None)}
         if args.scenario == "corner":
             if args.spot is not None:
-                return sc.spot(preset, args.spot, name="corner")
-            return sc.corner(preset, args.side, args.pitch_width)
+                return sc.spot(preset, args.spot, name="corner", **ground)
+            return sc.corner(preset, args.side, args.pitch_width, **ground)
         if args.scenario == "free-kick":
             position = args.spot if args.spot is not None else (0.0, -20.0)
             height = sc.WALL_HEIGHT_M if args.wall_height is None else args.wall_height
             return sc.free_kick(preset, position, args.wall_players, height,
-                                args.wall_offset)
+                                args.wall_offset, **ground)
         mark = {"penalty": preset.penalty_marks_m[0], "futsal-penalty": 6.0,
                 "futsal-second-penalty": 10.0}[args.scenario]
         position = args.spot if args.spot is not None else (0.0, -mark)
-        return sc.spot(preset, position, name=args.scenario)
+        return sc.spot(preset, position, name=args.scenario, **ground)
     except ValueError as exc:  # the library's checks of the values the flags gave
         raise CliError(str(exc)) from None
+
+
+def _frame(preset, shape: str):
+    """The preset's goal frame in a cross-section shape: rectangular and elliptical sections
+    are the line's width across and 5/6 of it deep (Law 1 leaves the depth free up to the
+    width's 12 cm)."""
+    from .._frame import frame_for
+
+    width = preset.goal.line_width_m
+    depth = width if shape in ("round", "square") else round(width * 5.0 / 6.0, 4)
+    return frame_for(preset.name, preset.goal, shape, width_m=width, depth_m=depth)
 
 
 def build_model(args: argparse.Namespace, scenario):

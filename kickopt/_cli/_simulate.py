@@ -22,9 +22,10 @@ def register(sub) -> None:
                        description="Simulate one kick and judge it per Law 10.")
     add_scenario_arguments(p)
     p.add_argument("--speed", type=finite, default=27.0, metavar="M/S",
-                   help="launch speed, (0, 60] m/s")
+                   help="launch speed, 0-60 m/s (0: a placed or dropped ball)")
     p.add_argument("--elevation", type=finite, default=20.0, metavar="DEG",
-                   help="angle above the horizontal, (-90, 90) deg")
+                   help="angle above the horizontal, [-90, 90) deg (negative: into the "
+                        "ground)")
     p.add_argument("--azimuth", type=finite, default=0.0, metavar="DEG",
                    help="from the line ball->goal centre, positive towards +x, -180 to 180 deg")
     p.add_argument("--sidespin", type=finite, default=0.0, metavar="REV/S",
@@ -40,9 +41,8 @@ def register(sub) -> None:
 
 def check_kick_flags(args: argparse.Namespace) -> None:
     """Validate the kick flags (one-line errors)."""
-    check_range("--speed", args.speed, 0.0, 60.0, open_lo=True, unit="m/s")
-    check_range("--elevation", args.elevation, -90.0, 90.0, open_lo=True, open_hi=True,
-                unit="deg")
+    check_range("--speed", args.speed, 0.0, 60.0, unit="m/s")
+    check_range("--elevation", args.elevation, -90.0, 90.0, open_hi=True, unit="deg")
     check_range("--azimuth", args.azimuth, -180.0, 180.0, unit="deg")
     for flag in ("sidespin", "topspin", "riflespin"):
         check_range(f"--{flag}", getattr(args, flag), -50.0, 50.0, unit="rev/s")
@@ -66,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
     report = flight_to_dict(flight, model=model.name, integrator=integrator.name)
     report["scenario"] = scenario.name
     report["preset"] = scenario.preset
+    report["surface"] = scenario.surface.name
+    report["frame_shape"] = scenario.frame.shape
     report["kick"] = {
         "speed_mps": args.speed, "elevation_deg": args.elevation, "azimuth_deg": args.azimuth,
         "sidespin_rps": args.sidespin, "topspin_rps": args.topspin,

@@ -208,7 +208,7 @@ def _report(answer, scenario, model, integrator, noise, free, wall, args) -> dic
     from .._targets import DESCRIPTIONS
 
     target, checked = answer.target, answer.verification
-    flight = checked.flight
+    flight = checked.planned  # where it was aimed; the outcome is the whole flight's
     crossing = answer.crossing_xz_m
     ok = answer.status == SolveStatus.SUCCESSFUL
     report = {
@@ -223,7 +223,7 @@ def _report(answer, scenario, model, integrator, noise, free, wall, args) -> dic
         "crossing": None if crossing is None else {
             "x": crossing[0], "z": crossing[1], "t": float(flight.crossing_t_s)},
         "distance_m": answer.distance_m if crossing is not None else None,
-        "outcome": _outcome_label(flight),
+        "outcome": _outcome_label(checked.flight),
         "entry_margin_m": _finite_or_none(checked.entry_margin_m),
         "wall_clearance_m": (_finite_or_none(flight.wall_clearance_m)
                              if scenario.wall is not None else None),
@@ -308,7 +308,7 @@ def _reason(answer, scenario, wall, args, free) -> str:
             else "raise --max-speed or --max-spin, or free topspin")
     if status == SolveStatus.WALL:
         return f"no kick up to {args.max_speed:g} m/s reaches {where}{over}; {hint}{near}"
-    flight = (explain or answer.verification).flight
+    flight = (explain or answer.verification).planned
     if bool(flight.crossed):
         x, _, z = (float(v) for v in np.asarray(flight.crossing_position_m))
         best = f"best miss {target.distance_m(x, z):.3f} m"
