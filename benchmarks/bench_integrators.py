@@ -8,10 +8,13 @@ vector field, goal-plane event) at the loosest tolerance that still gives 1 mm, 
     .venv/bin/python benchmarks/bench_integrators.py [--batch 100000] [--check 100]
     .venv/bin/python benchmarks/bench_integrators.py --contacts [--batch 20000]
 
+The single-trajectory figures are ``simulate``'s program (the whole flight, compiled with
+the single-flight options); the batch figures are contact-free flights (``simulate_batch(...,
+whole_flight=False)``: to the first ground contact, as the peer stops at the goal plane).
 ``--contacts`` prints the cost of the whole flight (bounces, the frame, the net, the wall:
-what ``simulate`` and ``simulate_batch`` integrate) against the same RK4 stopped at the first
-ground contact with only the planes located (what they integrated before contacts): compile
-time of one flight, and batch throughput on the same kicks, step and ``t_max``.
+what ``simulate`` and ``simulate_batch`` integrate by default) against the contact-free
+flight: compile time of one flight, and batch throughput on the same kicks, step and
+``t_max``.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import kickopt as ko  # noqa: E402
-from kickopt._flight import _simulate  # noqa: E402
+from kickopt._flight import SINGLE_FLIGHT_COMPILER_OPTIONS, simulate_unjitted  # noqa: E402
 
 SPOT = (-5.0, -22.0)
 
@@ -100,60 +103,44 @@ def median_time(fn, repeats=5):
     return statistics.median(times)
 
 
-def _plane_only(scenario, model, integrator):
-    """The flight without contacts: planes, apex and the first ground contact, which ends it."""
-    from kickopt._integrate import Events
-
-    def one(k):
-        y0 = ko.launch_state(k, scenario.ball_position_m)
-        sol = integrator.solve(model, y0, Events(scenario.planes, scenario.ball_radius_m))
-        return sol.plane_state[0]
-
-    return one
-
-
 def contacts(args) -> None:
-    import equinox as eqx
-
     from kickopt._config import FAST_COMPILE_FLAGS
+    from kickopt._flight import SINGLE_FLIGHT_COMPILER_OPTIONS, simulate_unjitted
 
     scenario = ko.spot("football", SPOT)
     model = ko.default_model(scenario)
     kicks = random_kicks(args.batch)
     one = jax.tree.map(lambda a: a[0], kicks)
     print(f"XLA_FLAGS: {os.environ.get('XLA_FLAGS')} (the CLI adds {FAST_COMPILE_FLAGS})")
-    print("\n== compile time of one flight (median of 3 fresh compiles) ==")
-    for unroll in (False, True):
-        integ = ko.RK4(unroll_stages=unroll)
-        for name, fn in (("whole flight", lambda k, i=integ: _simulate(k, scenario, model, i,
-                                                                         False).outcome),
-                         ("plane-only", _plane_only(scenario, model, integ))):
+    print("\n== compile time of one flight, RK4 10 ms (median of 3 fresh compiles) ==")
+    for whole in (True, False):
+        for options, label in ((None, "full optimisation"),
+                               (SINGLE_FLIGHT_COMPILER_OPTIONS, "single-flight options")):
             times = []
             for _ in range(3):
-                jitted = jax.jit(lambda k, fn=fn: fn(k))
+                jitted = jax.jit(lambda k, whole=whole: simulate_unjitted(
+                    k, scenario, model, ko.RK4(), False, whole).outcome,
+                    compiler_options=options)
                 t0 = time.perf_counter()
                 jitted.lower(one).compile()
                 times.append(time.perf_counter() - t0)
-            print(f"rk4 unroll_stages={unroll!s:5s} {name:12s}: {statistics.median(times):5.2f} s")
+            name = "whole flight" if whole else "contact-free"
+            print(f"{name:12s} {label:22s}: {statistics.median(times):5.2f} s")
     print(f"\n== throughput, {args.batch} kicks, simulate_batch's chunks of 256 over "
           f"{len(jax.devices())} devices (median of 3) ==")
     n = args.batch // 256 * 256
     sub = jax.tree.map(lambda a: a[:n], kicks)
     for step, t_max in ((0.01, 5.0), (0.05, 3.0)):
-        for unroll in (False, True):
-            integ = ko.RK4(step_s=step, t_max_s=t_max, unroll_stages=unroll)
-            whole = lambda k, i=integ: ko.simulate_batch(k, scenario, model, i)  # noqa: E731
-            plane = _plane_only(scenario, model, integ)
-            chunked = eqx.filter_jit(lambda k, plane=plane: jax.lax.map(
-                jax.vmap(plane), jax.tree.map(lambda a: a.reshape(-1, 256), k)))
-            rates = {}
-            for name, fn in (("whole flight", whole), ("plane-only", chunked)):
-                jax.block_until_ready(fn(sub))
-                rates[name] = n / median_time(lambda fn=fn, sub=sub: fn(sub), repeats=3)
-            print(f"rk4 step {step * 1e3:3.0f} ms t_max {t_max:g} s unroll={unroll!s:5s}: "
-                  f"whole flight {rates['whole flight']:9,.0f}/s, plane-only "
-                  f"{rates['plane-only']:9,.0f}/s, ratio "
-                  f"{rates['plane-only'] / rates['whole flight']:.2f}")
+        integ = ko.RK4(step_s=step, t_max_s=t_max)
+        rates = {}
+        for whole in (True, False):
+            fn = lambda k, i=integ, w=whole: ko.simulate_batch(  # noqa: E731
+                k, scenario, model, i, whole_flight=w)
+            jax.block_until_ready(fn(sub))
+            rates[whole] = n / median_time(lambda fn=fn, sub=sub: fn(sub), repeats=3)
+        print(f"rk4 step {step * 1e3:3.0f} ms t_max {t_max:g} s: whole flight "
+              f"{rates[True]:9,.0f}/s, contact-free {rates[False]:9,.0f}/s, ratio "
+              f"{rates[False] / rates[True]:.2f}")
 
 
 def main() -> None:
@@ -180,7 +167,9 @@ def main() -> None:
           "goal plane")
 
     def batched(integ):
-        return lambda k: ko.simulate_batch(k, scenario, model, integ)
+        # Contact-free flights, as the peer integrates them (to the goal plane): the cost of
+        # the whole flight is --contacts's.
+        return lambda k: ko.simulate_batch(k, scenario, model, integ, whole_flight=False)
 
     def error_mm(pos):
         return 1e3 * float(np.nanmax(np.linalg.norm(np.asarray(pos)[crossed] - ref[crossed],
@@ -189,7 +178,8 @@ def main() -> None:
     print("\n== single trajectory ==")
     one = jax.tree.map(lambda a: a[0], kicks)
     for integ in (ko.RK4(), ko.Diffrax()):
-        fn = jax.jit(lambda k, integ=integ: _simulate(k, scenario, model, integ, False))
+        fn = jax.jit(lambda k, integ=integ: simulate_unjitted(k, scenario, model, integ, False),
+                     compiler_options=SINGLE_FLIGHT_COMPILER_OPTIONS)
         t0 = time.perf_counter()
         fn.lower(one).compile()
         compile_s = time.perf_counter() - t0

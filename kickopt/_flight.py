@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
@@ -32,7 +31,8 @@ class Flight(NamedTuple):
         speed_at_crossing_mps: speed there (NaN if none), m/s.
         wall_clearance_m: gap between the ball and the wall as it passes (+inf without one;
             negative, the overlap it would have had at its plane, when the wall blocked it), m.
-        apex_t_s, apex_position_m: the top of the first arc.
+        apex_t_s, apex_position_m: the top of the first arc (of a ball stopped or turned
+            while still rising, by the wall, the net or the frame: where that happened).
         landed: whether the ball touched the ground.
         end_t_s, end_position_m: where the whole flight ended (``end_reason``).
         curl_m: sideways distance of the crossing (or end) point from the launch line,
@@ -153,8 +153,16 @@ def flight_from_solution(
     nan = jnp.nan
     from ._world import GOAL_SCORED
 
+    apex_t, apex_position = sol.apex_t_s, sol.apex_state[:3]
     if whole_flight:
         outcome = classify_flight(sol, scenario)
+        # Still rising when the first contact (or the end) came: the top is there.
+        rising = (sol.apex_t_s == 0.0) & (kick.elevation_rad > 0.0) & (kick.speed_mps > 0.0)
+        met = sol.contact_count > 0
+        top_t = jnp.where(met, jnp.nan_to_num(sol.contact_t_s[0]), sol.end_t_s)
+        top = jnp.where(met, jnp.nan_to_num(sol.contact_position_m[0]), sol.end_state[:3])
+        apex_t = jnp.where(rising, top_t, apex_t)
+        apex_position = jnp.where(rising, top, apex_position)
     else:
         # The integrator's rate at the crossing is the model's acceleration there.
         accel = None if model is None else jnp.where(crossed, sol.plane_rate[0][3:6], 0.0)
@@ -169,8 +177,8 @@ def flight_from_solution(
         crossing_velocity_mps=jnp.where(crossed, velocity, nan),
         speed_at_crossing_mps=jnp.where(crossed, jnp.linalg.norm(velocity), nan),
         wall_clearance_m=gap,
-        apex_t_s=sol.apex_t_s,
-        apex_position_m=sol.apex_state[:3],
+        apex_t_s=apex_t,
+        apex_position_m=apex_position,
         landed=sol.landed,
         end_t_s=sol.end_t_s,
         end_position_m=sol.end_state[:3],
@@ -208,7 +216,19 @@ def simulate_unjitted(kick, scenario, model, integrator, save_samples=False,
     return flight_from_solution(sol, kick, scenario, model, whole_flight)
 
 
-_simulate = eqx.filter_jit(simulate_unjitted)
+# One flight compiles with LLVM's optimisations off: its program is large (every event of
+# the whole flight) and runs once, so compile time is what a user waits for. Measured on the
+# default free kick (RK4, 10 ms steps; benchmarks/README.md, "Contacts"): 8.1 s -> 2.4 s to
+# compile, 11 -> 16 ms to run. Batches (simulate_batch, sweeps) keep the full optimisation.
+SINGLE_FLIGHT_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+
+
+def _simulate(kick, scenario, model, integrator, save_samples=False) -> Flight:
+    """:func:`simulate_unjitted` jitted as one flight's program."""
+    from ._programs import filter_jit
+
+    return filter_jit(simulate_unjitted, SINGLE_FLIGHT_COMPILER_OPTIONS)(
+        kick, scenario, model, integrator, save_samples)
 
 
 def simulate(

@@ -34,7 +34,7 @@ import jax
 _directory: Path | None = None
 _loaded: dict[str, tuple] = {}
 _pending: dict[str, concurrent.futures.Future] = {}
-_jitted: dict[Callable, Callable] = {}
+_jitted: dict[tuple, Callable] = {}
 _executor: concurrent.futures.ThreadPoolExecutor | None = None
 _prefetching = contextvars.ContextVar("kickopt_prefetching", default=False)
 
@@ -89,22 +89,24 @@ def _key(name: str, args) -> tuple[str, list, object, object]:
     return key, leaves, static, treedef
 
 
-def call(name: str, fn: Callable, *args):
+def call(name: str, fn: Callable, *args, compiler_options: dict | None = None):
     """``eqx.filter_jit(fn)(*args)``, through an exported program on disk when enabled.
 
     Arguments:
         name: a name for the program (part of the key and the file name).
         fn: the function, unjitted; its array arguments are traced, the rest is static.
         args: its arguments.
+        compiler_options: XLA options for its compile (e.g.
+            :data:`kickopt._flight.SINGLE_FLIGHT_COMPILER_OPTIONS`).
 
     Returns:
         What ``fn`` returns.
     """
     if _prefetching.get():
-        prefetch(name, fn, *args)
+        prefetch(name, fn, *args, compiler_options=compiler_options)
         raise _Prefetched
     if _directory is None:
-        return _jit(fn)(*args)
+        return filter_jit(fn, compiler_options)(*args)
     key, leaves, static, treedef = _key(name, args)
     if key not in _loaded:
         future = _pending.pop(key, None)
@@ -112,7 +114,13 @@ def call(name: str, fn: Callable, *args):
                         else (*_prepare(name, key, fn, static, treedef, leaves), None))
     exported, out_tree, compiled = _loaded[key]
     if exported is None:  # not exportable (e.g. a host callback): plain jit
-        return _jit(fn)(*args)
+        return filter_jit(fn, compiler_options)(*args)
+    if compiled is None and compiler_options:
+        try:
+            compiled = jax.jit(exported.call).lower(*leaves).compile(compiler_options)
+            _loaded[key] = (exported, out_tree, compiled)
+        except Exception:  # noqa: BLE001 (the plain call compiles it instead)
+            compiled = None
     if compiled is not None:
         try:
             return jax.tree.unflatten(out_tree, compiled(*leaves))
@@ -140,7 +148,7 @@ def prefetching():
         _prefetching.reset(token)
 
 
-def prefetch(name: str, fn: Callable, *args) -> None:
+def prefetch(name: str, fn: Callable, *args, compiler_options: dict | None = None) -> None:
     """Trace (or load) the program :func:`call` will run, and compile it in the background.
 
     The trace is Python and runs here; XLA's compile runs outside Python's lock, in a worker
@@ -149,7 +157,7 @@ def prefetch(name: str, fn: Callable, *args) -> None:
     when the cache is off (library calls compile on first use, as jit does).
 
     Arguments:
-        name, fn: as for :func:`call`.
+        name, fn, compiler_options: as for :func:`call`.
         args: arguments of the same shapes, dtypes and static parts as the later call.
     """
     global _executor
@@ -172,7 +180,7 @@ def prefetch(name: str, fn: Callable, *args) -> None:
 
     def compile_it():
         try:
-            return exported, out_tree, lowered.compile()
+            return exported, out_tree, lowered.compile(compiler_options)
         except Exception:  # noqa: BLE001 (the call compiles it instead)
             return exported, out_tree, None
 
@@ -189,10 +197,23 @@ def _prepare(name, key, fn, static, treedef, leaves):
     return exported, out_tree
 
 
-def _jit(fn):
-    if fn not in _jitted:
-        _jitted[fn] = eqx.filter_jit(fn)
-    return _jitted[fn]
+def filter_jit(fn: Callable, compiler_options: dict | None = None) -> Callable:
+    """``eqx.filter_jit(fn)`` (one per function), compiled with ``compiler_options``: array
+    arguments traced, the rest static."""
+    key = (fn, tuple(sorted((compiler_options or {}).items())))
+    if key not in _jitted:
+        if not compiler_options:
+            _jitted[key] = eqx.filter_jit(fn)
+        else:
+            @functools.partial(jax.jit, static_argnums=1, compiler_options=compiler_options)
+            def jitted(dynamic, static):
+                return fn(*eqx.combine(dynamic, static))
+
+            def split(*args):
+                return jitted(*eqx.partition(args, eqx.is_array))
+
+            _jitted[key] = split
+    return _jitted[key]
 
 
 def _export(path: Path, fn, static, treedef, leaves):

@@ -26,8 +26,10 @@ _INTEGRATOR = RK4(step_s=0.02, t_max_s=4.0)
 
 
 def _batch(kicks, scenario, model):
-    # Chunked (and sharded): a plain vmap over 10^5 kicks streams through memory.
-    f = simulate_batch(kicks, scenario, model, _INTEGRATOR)
+    # Chunked (and sharded): a plain vmap over 10^5 kicks streams through memory. The grids
+    # look for clean goals, on the contact-free flight (a ninth of a whole flight's cost); a
+    # clean goal is one on the whole flight too (tests/test_reproduce.py simulates the rows).
+    f = simulate_batch(kicks, scenario, model, _INTEGRATOR, whole_flight=False)
     return f.outcome, f.crossing_position_m, f.landing_position_m
 
 

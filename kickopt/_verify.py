@@ -13,7 +13,7 @@ from jaxtyping import Array, Float
 from . import _programs
 from ._arrays import as_array
 from ._entry import entry_rooms
-from ._flight import Flight, simulate_unjitted
+from ._flight import SINGLE_FLIGHT_COMPILER_OPTIONS, Flight, simulate_unjitted
 from ._integrate import AbstractIntegrator
 from ._kick import Kick
 from ._models import AbstractModel
@@ -109,7 +109,8 @@ def verify(kick: Kick, scenario: Scenario, model: AbstractModel,
         The :class:`Verification`.
     """
     kick = Kick(*(as_array(v, float) for v in kick))
-    return _programs.call("verify", _verify, kick, scenario, model, integrator, save_samples)
+    return _programs.call("verify", _verify, kick, scenario, model, integrator, save_samples,
+                          compiler_options=SINGLE_FLIGHT_COMPILER_OPTIONS)
 
 
 def prefetch_verify(scenario: Scenario, model: AbstractModel, integrator: AbstractIntegrator,

@@ -103,3 +103,21 @@ def test_futsal_penalty(capsys):
     assert main(["reproduce", "futsal-penalty"]) == 0
     assert "DOES NOT HOLD" in capsys.readouterr().out
 
+
+
+def test_the_realistic_scoring_corner_scores_on_the_whole_flight(capsys):
+    # The row's kick, parsed from its text, simulated whole (bounces and the frame included)
+    # in the paper's 70 m stadium: a goal, crossing inside the goal mouth.
+    import kickopt as ko
+
+    row = next(r for r in _table(capsys, "corner-2019")["rows"]
+               if r["claim"].startswith("(a realistic scoring corner"))
+    numbers = [float(v) for v in re.findall(r"[-+]?\d+(?:\.\d+)?", row["ours"])]
+    speed, elevation, azimuth, sidespin = numbers[:4]
+    scenario = ko.corner(side="right", pitch_width_m=70.0)
+    flight = ko.simulate(ko.Kick.from_cli_units(speed, elevation, azimuth, sidespin),
+                         scenario)
+    assert ko.Outcome(int(flight.outcome)) is ko.Outcome.GOAL
+    x, _, z = (float(v) for v in flight.crossing_position_m)
+    assert abs(x) < 3.66 - 0.11 and z < 2.44 - 0.11
+    assert float(flight.depth_past_line_m) > 0.0
