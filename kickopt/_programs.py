@@ -202,15 +202,21 @@ def filter_jit(fn: Callable, compiler_options: dict | None = None) -> Callable:
     arguments traced, the rest static."""
     key = (fn, tuple(sorted((compiler_options or {}).items())))
     if key not in _jitted:
+        plain = eqx.filter_jit(fn)
         if not compiler_options:
-            _jitted[key] = eqx.filter_jit(fn)
+            _jitted[key] = plain
         else:
             @functools.partial(jax.jit, static_argnums=1, compiler_options=compiler_options)
             def jitted(dynamic, static):
                 return fn(*eqx.combine(dynamic, static))
 
             def split(*args):
-                return jitted(*eqx.partition(args, eqx.is_array))
+                dynamic, static = eqx.partition(args, eqx.is_array)
+                # Inside another trace (jit, grad, vmap) the outermost compile's options
+                # apply: JAX takes them on a top-level jit only.
+                if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(dynamic)):
+                    return plain(*args)
+                return jitted(dynamic, static)
 
             _jitted[key] = split
     return _jitted[key]

@@ -88,8 +88,10 @@ def _run(name, unjitted, jitted, *args):
 
 
 def _flight(kick, scenario, model, integrator):
+    # The flight the Jacobian differentiates and the tolerances scan: contact-free (README,
+    # "Whole and contact-free flights"), so that its outcome is theirs.
     return _run("sensitivity-flight", simulate_unjitted, _simulate_jitted, kick, scenario,
-                model, integrator)
+                model, integrator, False, False)
 
 
 _simulate_jitted = eqx.filter_jit(simulate_unjitted)

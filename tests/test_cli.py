@@ -68,12 +68,19 @@ def test_skidding_penalty_and_a_contact_in_words(capsys):
 
 
 def test_short_kick_has_null_crossing(capsys):
-    code, out, _ = run(capsys, "simulate", "--scenario", "futsal-second-penalty", "--speed",
-                       "3", "--elevation", "5", "--json")
+    # On grass (rolling deceleration 0.82 m/s^2) a 3 m/s kick stops within 5 s and 6 m.
+    code, out, _ = run(capsys, "simulate", "--scenario", "penalty", "--speed", "3",
+                       "--elevation", "5", "--json")
     report = json.loads(out)
     assert code == 0 and report["crossing"] is None and report["outcome"] == "short"
     assert report["speed_at_crossing_mps"] is None
     assert report["end"]["reason"] == "stopped" and report["depth_past_line_m"] < 0
+    assert -11.0 < report["end"]["y"] < -11.0 + 3.0**2 / (2 * 0.82)
+    # On the futsal court (0.15 m/s^2) the same kick still rolls when t_max (5 s) comes.
+    code, out, _ = run(capsys, "simulate", "--scenario", "futsal-second-penalty", "--speed",
+                       "3", "--elevation", "5", "--json")
+    report = json.loads(out)
+    assert report["outcome"] == "short" and report["end"]["reason"] == "t-max"
 
 
 def test_table_and_plot(capsys, tmp_path):

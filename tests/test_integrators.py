@@ -190,5 +190,6 @@ def test_programs_have_no_host_callbacks():
     scenario = ko.free_kick("football", (3.0, -21.0))
     kick = ko.Kick.from_cli_units(25.0, 15.0, 2.0, 5.0, 0.0)
     for integ in (ko.RK4(), ko.Diffrax()):
-        text = _simulate.lower(kick, scenario, ko.default_model(scenario), integ, False).as_text()
+        text = eqx.filter_jit(simulate_unjitted).lower(
+            kick, scenario, ko.default_model(scenario), integ, False).as_text()
         assert "callback" not in text

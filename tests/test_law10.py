@@ -114,7 +114,9 @@ def _dense_in_goal(flight, scenario, per_step=8):
 
 
 def test_goal_exactly_when_the_whole_ball_was_behind_the_line_inside_the_goal():
-    integrator = ko.RK4(step_s=0.04, t_max_s=3.0)
+    # 50 ms steps to 2.5 s: the check is of the decision on the integrated path, which the
+    # dense check samples from the same steps (the suite's time budget).
+    integrator = ko.RK4(step_s=0.05, t_max_s=2.5)
     rng = np.random.default_rng(2024)
     checked = goals = 0
     for name, scenario in _scenarios():

@@ -2,6 +2,7 @@
 
 import math
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -163,6 +164,7 @@ def test_woodwork_distance_matches_brute_force_sampling():
     from kickopt._outcome import woodwork_distances
 
     scenario = ko.penalty()
+    distances = eqx.filter_jit(woodwork_distances)  # one compile, not 30 op-by-op runs
     rng = np.random.default_rng(4)
     r, d = 0.11, 0.12
     for i in range(30):
@@ -173,8 +175,7 @@ def test_woodwork_distance_matches_brute_force_sampling():
         tau = np.linspace((-d - r) / v[1], r / v[1], 20001)[:, None]
         pts = p + tau * v + 0.5 * tau * tau * a
         brute = _round_woodwork_distance(pts).min(axis=0)
-        got = np.asarray(woodwork_distances(jnp.asarray(p), jnp.asarray(v), scenario,
-                                            jnp.asarray(a)))
+        got = np.asarray(distances(jnp.asarray(p), jnp.asarray(v), scenario, jnp.asarray(a)))
         np.testing.assert_allclose(got, brute, atol=2e-5)
 
 

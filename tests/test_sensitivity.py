@@ -3,6 +3,8 @@ tolerances against the outcome itself, and the command line's --json contract.""
 
 import json
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -24,7 +26,8 @@ def _no_user_cache(monkeypatch):
 
 
 def _flight(values):
-    """kickopt.simulate of the kick and model the values describe, built directly."""
+    """The contact-free flight (what sensitivities differentiate: README, "Whole and
+    contact-free flights") of the kick and model the values describe, built directly."""
     v = values
     kick = ko.Kick.from_cli_units(v["speed"], v["elevation"], v["azimuth"], v["sidespin"],
                                   v["topspin"])
@@ -33,7 +36,8 @@ def _flight(values):
                              air_density_kgpm3=v["air_density"],
                              wind_mps=(v["wind_x"], v["wind_y"], 0.0),
                              spin_decay_s=v["spin_decay"])
-    return ko.simulate(kick, SCENARIO, model)
+    kick = ko.Kick(*(jnp.asarray(v, float) for v in kick))
+    return eqx.filter_jit(ko.simulate_unjitted)(kick, SCENARIO, model, ko.RK4(), False, False)
 
 
 def _outputs(flight):

@@ -174,11 +174,13 @@ def test_corner_top_corner_is_a_region_and_its_exact_point_is_not_a_clean_goal(c
     # The exact point 0.16 m inside the far post and bar, target alone (no clean-entry
     # constraint): it is hit, but the ball clips the frame on the way in.
     res = k.solve(scenario, (3.5, 2.28), model, entry_clearance_m=None)
-    crossed, position, _, _ = _solve.contact_free_crossing(res.kick, scenario, model, k.RK4())
-    assert bool(crossed)
-    assert math.hypot(float(position[0]) - 3.5, float(position[2]) - 2.28) <= 1e-3
-    flight = k.simulate(res.kick, scenario, model)
-    assert _crossing_miss(flight, (3.5, 2.28)) <= 1e-3
+    # On the contact-free path the search plans on, it is hit ...
+    checked = k.verify(res.kick, scenario, model, k.RK4())
+    assert _crossing_miss(checked.planned, (3.5, 2.28)) <= 1e-3
+    # ... but the whole flight meets a post or the bar on the way in and is no goal.
+    flight = checked.flight
+    frame = np.asarray(flight.contact_surface)
+    assert np.any((frame >= 1) & (frame <= 3))
     assert int(flight.outcome) != k.Outcome.GOAL
     # As a point it is exit 3, with the reason and the nearest clean goal as a ready flag.
     code = main(["solve", "--target=3.5,2.28"])
@@ -328,6 +330,7 @@ def test_tolerance_edges_against_a_direct_scan():
     kick = k.Kick.from_cli_units(24.0, 6.0, 7.0, 2.0, 0.0)
     windows = k.tolerances(kick, scenario, model, ("elevation", "azimuth"))
     integrator = evaluation_integrator(k.RK4())
+    contact_free = eqx.filter_jit(k.simulate_unjitted)
     for name, w in windows.items():
         i = {"elevation": 1, "azimuth": 2}[name]
         scale = TOLERANCE_UNITS[name][1]
@@ -338,7 +341,9 @@ def test_tolerance_edges_against_a_direct_scan():
                     2 * w["resolution"], w[edge]), False)):
                 p = list(tuple(kick)[:6])
                 p[i] = float(p[i]) + offset * scale
-                flight = k.simulate(k.Kick(*p), scenario, model, integrator)
+                # The windows are of clean goals, on the contact-free flight.
+                flight = contact_free(k.Kick(*(jnp.asarray(v, float) for v in p)), scenario,
+                                      model, integrator, False, False)
                 assert (int(flight.outcome) == k.Outcome.GOAL) is scores, (name, edge, offset)
 
 

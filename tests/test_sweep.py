@@ -73,10 +73,13 @@ def test_grid_points_are_the_simulated_kicks():
     result = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
     speeds, scales = np.meshgrid(np.linspace(18.0, 30.0, 4), np.linspace(0.8, 1.2, 3),
                                  indexing="ij")
+    contact_free = eqx.filter_jit(ko.simulate_unjitted)
     for i, (speed, scale) in enumerate(zip(speeds.ravel(), scales.ravel(), strict=True)):
         kick = KICK._replace(speed_mps=jnp.asarray(speed))
         model = ko.Aero.for_ball(ko.FOOTBALL.ball, cd_scale=scale)
-        flight = ko.simulate(kick, SCENARIO, model, STEP)
+        # Sweeps map the contact-free flight (clean goals; README, "Whole and contact-free
+        # flights").
+        flight = contact_free(kick, SCENARIO, model, STEP, False, False)
         assert result.outputs["outcome"][i] == int(flight.outcome)
         assert result.outputs["crossing_x_m"][i] == pytest.approx(
             float(flight.crossing_position_m[0]), abs=1e-12, nan_ok=True)
