@@ -162,6 +162,35 @@ def test_detector_measures_discs_and_streaks():
     assert det.measure(_frame(img), 400.0, 100.0, 30.0, 10.0) is None
 
 
+def test_detector_finds_a_shaded_ball_and_refuses_a_ghost():
+    scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360))
+    det = BallDetector(scene.cameras[0], GOAL)
+    grass = (50, 120, 60)
+    bg = np.zeros((360, 640, 3), np.uint8)
+    bg[:] = grass
+    det.initialise([_frame(bg)] * 3)
+    # A ball lit from the upper right, its lower left side fading into the grass (a shading
+    # ramp across the disc, anti-aliased at 1/16 px): its middle is where the disc is, not
+    # where the bright part is.
+    cx, cy, r = 400.1, 100.9, 15.0
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+    inside = np.clip(r + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)
+    light = np.clip(0.5 + 0.5 * ((xx - cx) - (yy - cy)) / (r * math.sqrt(2.0)), 0.0, 1.0)
+    ball = np.array([225.0, 225.0, 225.0])
+    dark = np.array(grass, float) * 0.9 + 12.0
+    colour = dark[None, None] + light[..., None] * (ball - dark)[None, None]
+    img = (bg * (1.0 - inside[..., None]) + colour * inside[..., None]).round().astype(np.uint8)
+    b = det.measure(_frame(img), cx + 2.0, cy - 1.0, 40.0, r)
+    # (The blob's own outline, thresholded, puts it 0.44 px towards the light; the edge
+    # located half way from the grass to the ball, 0.13 px.)
+    assert math.hypot(b.u - cx, b.v - cy) < 0.25
+    # A background taken with a ball lying there, and a frame without it: the ball's ghost
+    # (the frame is just grass there) is no ball.
+    det.initialise([_frame(img)] * 3)
+    assert det.measure(_frame(bg), cx, cy, 40.0, r) is None
+    assert det.search(_frame(bg)) == []
+
+
 def test_background_median_removes_a_moving_ball():
     scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(320, 180))
     det = BallDetector(scene.cameras[0], GOAL)
