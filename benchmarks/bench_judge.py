@@ -21,7 +21,7 @@ rig with looks beyond the renderer's random ranges: low sun, dim drifting light,
 frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps) and
 ``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal).
 
-Run: ``.venv/bin/python benchmarks/bench_judge.py`` (about 40 minutes here; ``--quick`` for
+Run: ``.venv/bin/python benchmarks/bench_judge.py`` (about an hour here under load; ``--quick`` for
 a smaller sample, ``--keep DIR`` to keep the clips, ``--json FILE`` for the per-clip rows).
 """
 
