@@ -143,15 +143,17 @@ def section_throughput(args, report):
     print(f"step chosen: {integrator.step_s * 1e3:g} ms (pilot estimate "
           f"{cold.pilot_error_m * 1e3:.3f} mm); first run {cold_s:.2f} s with the step "
           "choice and compilation")
-    walls = []
-    for _ in range(args.repeat):  # the defaults' step and horizon, without choosing again
-        r = _sweep.sweep(sampler, args.samples, kick, scenario, model, integrator=integrator,
-                         horizon_s=cold.horizon_s)
+    walls, cpus = [], []
+    for _ in range(args.repeat):  # the defaults' step, without choosing it again
+        c = time.process_time()
+        r = _sweep.sweep(sampler, args.samples, kick, scenario, model, integrator=integrator)
+        cpus.append(time.process_time() - c)
         walls.append(r.wall_time_s)
-    wall = statistics.median(walls)
-    rate = args.samples / wall
+    wall, cpu = statistics.median(walls), statistics.median(cpus)
+    rate, rate_cpu = args.samples / wall, args.samples / cpu
     print(f"kickopt sweep: {wall:.3f} s median of {args.repeat} -> {rate:,.0f} kicks/s "
-          f"(runs {', '.join(f'{w:.2f}' for w in walls)} s)")
+          f"(runs {', '.join(f'{w:.2f}' for w in walls)} s); {cpu:.2f} s of CPU (both cores) "
+          f"-> {rate_cpu:,.0f} kicks per CPU-second")
 
     # Accuracy on a subsample against DOP853 at 1e-11 (an independent integrator, the
     # kickopt vector field itself as its right-hand side).
@@ -172,9 +174,9 @@ def section_throughput(args, report):
                                                            strict=True))
     peer_rows = np.random.default_rng(2).choice(args.samples, args.peer_kicks, replace=False)
     peer_y0 = [list(map(float, y)) for y in launch_states(cold.values[peer_rows], scenario)]
-    t = time.process_time()
+    t, c = time.perf_counter(), time.process_time()
     peer = scipy_crossings(rhs, peer_y0, float(scenario.ball_radius_m), "RK45", 1e-4, 1e-7)
-    peer_s = time.process_time() - t
+    peer_s, peer_wall = time.process_time() - c, time.perf_counter() - t
     peer_rate = args.peer_kicks / peer_s
     peer_reference = scipy_crossings(lambda t, y: np.asarray(field(y)),
                                      np.asarray(peer_y0[: args.check]),
@@ -183,25 +185,30 @@ def section_throughput(args, report):
     peer_err = np.hypot(*(peer[: args.check][both] - peer_reference[both]).T)
     print(f"lean scipy loop (plain-Python RHS, RK45 rtol 1e-4, terminal plane and ground "
           f"events; RHS equals kickopt's to {gap:.1e}): {args.peer_kicks} kicks in "
-          f"{peer_s:.2f} s of CPU -> {peer_rate:,.0f} kicks/s on one core; max error vs "
-          f"DOP853 {peer_err.max() * 1e3:.4f} mm")
-    ratio = rate / peer_rate
-    print(f"ratio: {ratio:,.0f}x (kickopt on {CORES} cores, the loop on one: "
-          f"{ratio / CORES:,.0f}x per core)")
-    # Steps per trajectory: every flight to the horizon, the ones still going on to t_max.
-    steps = (math.ceil(cold.horizon_s / integrator.step_s - 1e-9)
-             + cold.reruns / args.samples * integrator.num_steps)
-    print(f"horizon {cold.horizon_s:g} s ({cold.reruns:,} flights integrated on to "
-          f"{integrator.t_max_s:g} s): {steps:.1f} RK4 steps per trajectory")
-    report["throughput"] = {"kicks_per_s": rate, "wall_s": wall, "step_s": integrator.step_s,
-                            "steps_per_trajectory": steps,
+          f"{peer_s:.2f} s of CPU ({peer_wall:.2f} s wall) -> {peer_rate:,.0f} kicks per "
+          f"CPU-second on one core; max error vs DOP853 {peer_err.max() * 1e3:.4f} mm")
+    ratio_wall = rate / (args.peer_kicks / peer_wall)
+    ratio_cpu = rate_cpu / peer_rate
+    print(f"ratio, wall clock (kickopt on {CORES} cores, the loop on one, same load): "
+          f"{ratio_wall:,.0f}x")
+    print(f"ratio per CPU-second (load-independent): {ratio_cpu:,.0f}x per core -> "
+          f"{ratio_cpu * CORES:,.0f}x for kickopt's {CORES} cores against the loop's one")
+    # RK4 steps per trajectory: a flight takes the steps to its deciding step (crossing the
+    # goal plane or landing), then about one more to locate the event on that step.
+    taken = np.minimum(np.floor(cold.outputs["flight_time_s"] / integrator.step_s) + 1,
+                       integrator.num_steps)
+    steps = float(np.mean(taken)) + 1.5
+    print(f"{steps:.1f} RK4 steps per trajectory (to the deciding step, and its location)")
+    report["throughput"] = {"kicks_per_s": rate, "kicks_per_cpu_s": rate_cpu, "wall_s": wall,
+                            "step_s": integrator.step_s, "steps_per_trajectory": steps,
                             "max_error_m": float(errors.max()), "peer_kicks_per_s": peer_rate,
-                            "peer_max_error_m": float(peer_err.max()), "ratio": ratio,
+                            "peer_max_error_m": float(peer_err.max()),
+                            "ratio_wall": ratio_wall, "ratio_cpu_per_core": ratio_cpu,
                             "first_run_s": cold_s}
-    return integrator, cold.horizon_s
+    return integrator
 
 
-def section_arithmetic(args, report, integrator, horizon):
+def section_arithmetic(args, report, integrator):
     print(f"== arithmetic: flops per trajectory against the peak ({load()}) ==")
     model = ko.default_model(ko.corner())
     y = jax.numpy.asarray([0.0, -20.0, 1.0, 3.0, 24.0, 6.0, 0.0, 0.0, 40.0])
@@ -214,18 +221,20 @@ def section_arithmetic(args, report, integrator, horizon):
     steps = report.get("throughput", {}).get("steps_per_trajectory", integrator.num_steps)
     per_step = 4 * per_field + 9 * 4 * 2  # four stages and the RK4 combination
     per_trajectory = steps * per_step
-    rate = report.get("throughput", {}).get("kicks_per_s")
-    peak = CORES * VECTOR_LANES_F64 * FMA_FLOPS * FMA_UNITS * clock_hz()
+    rate = report.get("throughput", {}).get("kicks_per_cpu_s")
+    # Per core: the rate per CPU-second against one core's peak (load-independent).
+    peak = VECTOR_LANES_F64 * FMA_FLOPS * FMA_UNITS * clock_hz()
     print(f"vector field: {flops:.0f} flops + {transcendental:.0f} transcendentals (XLA's count)"
           f" ~ {per_field:.0f} flop-equivalents; RK4 step ~ {per_step:.0f}; {steps:.1f} steps of "
           f"{integrator.step_s * 1e3:g} ms -> {per_trajectory:,.0f} per trajectory (events and "
           "the Law 10 judgement not counted)")
-    print(f"peak: {CORES} cores x {VECTOR_LANES_F64} float64 lanes x {FMA_FLOPS} (FMA) x "
-          f"{FMA_UNITS} FMA units x {clock_hz() / 1e9:.2f} GHz = {peak:.3g} flop/s")
+    print(f"peak of one core: {VECTOR_LANES_F64} float64 lanes x {FMA_FLOPS} (FMA) x "
+          f"{FMA_UNITS} FMA units x {clock_hz() / 1e9:.2f} GHz = {peak:.3g} flop/s "
+          f"({CORES} cores: {CORES * peak:.3g})")
     if rate:
         achieved = rate * per_trajectory
-        print(f"achieved: {rate:,.0f} trajectories/s x {per_trajectory:,.0f} = {achieved:.3g} "
-              f"flop/s = {100 * achieved / peak:.1f} % of peak")
+        print(f"achieved: {rate:,.0f} trajectories per CPU-second x {per_trajectory:,.0f} = "
+              f"{achieved:.3g} flop/s per core = {100 * achieved / peak:.1f} % of peak")
         report["arithmetic"] = {"flops_per_trajectory": per_trajectory, "peak": peak,
                                 "fraction": achieved / peak}
 
@@ -240,9 +249,9 @@ CHILD = textwrap.dedent("""
     sys.path.insert(0, {here!r})
     from bench_sweep import corner_sweep
     scenario, sampler, kick = corner_sweep()
-    n, step, dtype, repeat, horizon = {n}, {step}, {dtype!r}, {repeat}, {horizon}
+    n, step, dtype, repeat = {n}, {step}, {dtype!r}, {repeat}
     integrator = ko.RK4(step_s=step)
-    kw = dict(integrator=integrator, dtype=dtype, horizon_s=horizon)
+    kw = dict(integrator=integrator, dtype=dtype)
     _sweep.sweep(sampler, min(n, 65536), kick, scenario, **kw)
     walls = []
     for _ in range(repeat):
@@ -253,10 +262,10 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def child(n, step, devices, dtype="float64", repeat=1, horizon=None):
+def child(n, step, devices, dtype="float64", repeat=1):
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices} "
                                      "--xla_cpu_use_fusion_emitters=false")
-    code = CHILD.format(here=HERE, n=n, step=step, dtype=dtype, repeat=repeat, horizon=horizon)
+    code = CHILD.format(here=HERE, n=n, step=step, dtype=dtype, repeat=repeat)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=3600)
     if out.returncode:
@@ -264,22 +273,22 @@ def child(n, step, devices, dtype="float64", repeat=1, horizon=None):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def section_memory(args, report, integrator, horizon):
+def section_memory(args, report, integrator):
     print(f"== memory: peak resident set of a {args.samples:,}-kick sweep ({load()}) ==")
-    got = child(args.samples, integrator.step_s, CORES, horizon=horizon)
+    got = child(args.samples, integrator.step_s, CORES)
     print(f"peak RSS {got['rss'] / 2**20:.0f} MiB (limit 2048 MiB), the whole process: JAX, "
           "the compiled programs and the outputs")
     report["memory"] = {"peak_rss_bytes": got["rss"]}
 
 
-def section_float32(args, report, integrator, horizon):
+def section_float32(args, report, integrator):
     n = min(args.samples, 200_000)
     print(f"== float32 against float64: {n:,} corner kicks at {integrator.step_s * 1e3:g} ms "
           f"({load()}) ==")
     scenario, sampler, kick = corner_sweep()
     out = {}
     for dtype in ("float64", "float32"):
-        kw = dict(integrator=integrator, dtype=dtype, horizon_s=horizon)
+        kw = dict(integrator=integrator, dtype=dtype)
         _sweep.sweep(sampler, n, kick, scenario, **kw)
         walls = [_sweep.sweep(sampler, n, kick, scenario, **kw).wall_time_s
                  for _ in range(args.repeat)]
@@ -297,13 +306,13 @@ def section_float32(args, report, integrator, horizon):
                          "speedup": out["float64"][1] / out["float32"][1]}
 
 
-def section_devices(args, report, integrator, horizon):
+def section_devices(args, report, integrator):
     n = min(args.samples, 200_000)
     print(f"== devices: {n:,} kicks on 1, 2 and 4 simulated CPU devices ({CORES} cores) "
           f"({load()}) ==")
     rows = {}
     for d in (1, 2, 4):
-        got = child(n, integrator.step_s, d, repeat=args.repeat, horizon=horizon)
+        got = child(n, integrator.step_s, d, repeat=args.repeat)
         wall = statistics.median(got["walls"])
         rows[d] = n / wall
         print(f"{d} device(s): {wall:.3f} s -> {n / wall:,.0f} kicks/s "
@@ -311,14 +320,13 @@ def section_devices(args, report, integrator, horizon):
     report["devices"] = rows
 
 
-def section_batch(args, report, integrator, horizon):
+def section_batch(args, report, integrator):
     print(f"== wall time against batch size ({CORES} devices) ({load()}) ==")
     scenario, sampler, kick = corner_sweep()
     sizes = [10**k for k in range(2, 7) if 10**k <= max(args.samples, 100)]
     rows = []
     for n in sizes:
-        kw = dict(integrator=integrator, horizon_s=horizon if n >= _sweep.HORIZON_MIN_KICKS
-                  else None)
+        kw = dict(integrator=integrator)
         _sweep.sweep(sampler, n, kick, scenario, **kw)  # compile this size
         walls = [_sweep.sweep(sampler, n, kick, scenario, **kw).wall_time_s
                  for _ in range(args.repeat)]
@@ -500,18 +508,18 @@ def main():
                 ["throughput", "arithmetic", "memory", "float32", "devices", "batch",
                  "sensitivity", "fit"])
     report = {}
-    integrator = horizon = None
+    integrator = None
     if any(s in sections for s in ("throughput", "arithmetic", "memory", "float32", "devices",
                                    "batch")):
         if "throughput" in sections:
-            integrator, horizon = section_throughput(args, report)
+            integrator = section_throughput(args, report)
         else:
             scenario, sampler, kick = corner_sweep()
-            integrator, _, horizon = _sweep.choose_integrator(
+            integrator, _ = _sweep.choose_integrator(
                 sampler, args.samples, kick, scenario, ko.default_model(scenario), 1e-3)
     for name in sections:
         if name in ("arithmetic", "memory", "float32", "devices", "batch"):
-            globals()[f"section_{name}"](args, report, integrator, horizon)
+            globals()[f"section_{name}"](args, report, integrator)
         elif name == "sensitivity":
             section_sensitivity(args, report)
         elif name == "fit":

@@ -50,6 +50,27 @@ class AbstractModel(eqx.Module):
             d(state)/dt.
         """
 
+    def lanes_field(self, dtype):
+        """The vector field on a structure of arrays, for many flights side by side.
+
+        Arguments:
+            dtype: the floating dtype of the states.
+
+        Returns:
+            A function of a tuple of nine equally shaped arrays (the state's components)
+            that returns their time derivatives, likewise. The model's fields may carry the
+            same leading shape (one model per flight) or none. This default evaluates
+            :meth:`vector_field` flight by flight; a model may write it component-wise
+            (:class:`Aero`), which is what a sweep spends its time in.
+        """
+        def field(state):
+            stacked = jnp.stack(state, axis=-1)
+            out = jnp.vectorize(lambda y: self.vector_field(0.0, y), signature="(9)->(9)")(
+                stacked)
+            return tuple(out[..., i] for i in range(9))
+
+        return field
+
     name: ClassVar[str] = "abstract"
 
 
@@ -154,7 +175,9 @@ class GoffCarreDrag(AbstractDragLaw):
 
     def __call__(self, speed_mps, spin_ratio):
         above_crisis = speed_mps - self.crisis_speed_mps.astype(jnp.result_type(speed_mps))
-        no_spin = 0.155 + 0.346 / (1.0 + jnp.exp(above_crisis / 1.309))
+        # Divisions by the (static) widths as multiplications: a division costs a sweep
+        # several times a multiplication.
+        no_spin = 0.155 + 0.346 / (1.0 + jnp.exp(above_crisis * (1.0 / 1.309)))
         # Below S = 1e-3 the spinning branch is weighted by < 1e-2 and its S^0.3 slope is
         # unbounded, so clamp it there. S^0.3056 as exp(0.3056 log S), and the product of the
         # two logistic steps as one quotient: the same numbers (to rounding) in two thirds of
@@ -162,8 +185,8 @@ class GoffCarreDrag(AbstractDragLaw):
         # cost in a sweep (benchmarks/README.md, "Sweeps").
         spinning = 0.4127 * jnp.exp(0.3056 * jnp.log(jnp.maximum(spin_ratio, 1e-3)))
         weight = 1.0 / (
-            (1.0 + jnp.exp((0.05 - spin_ratio) / self.spin_ratio_width))
-            * (1.0 + jnp.exp(-above_crisis / self.speed_width_mps))
+            (1.0 + jnp.exp((0.05 - spin_ratio) * (1.0 / self.spin_ratio_width)))
+            * (1.0 + jnp.exp(above_crisis * (-1.0 / self.speed_width_mps)))
         )
         return no_spin + weight * (spinning - no_spin)
 
@@ -280,4 +303,38 @@ class Aero(AbstractModel):
         magnus = k * c_l * speed * _cross(spin_perp / spin_perp_norm, v_rel)
         gravity = -self.gravity_mps2 * jnp.asarray(_UP, dtype)
         return jnp.concatenate([velocity, drag + magnus + gravity, -spin / self.spin_decay_s])
+
+    def lanes_field(self, dtype):
+        """:meth:`vector_field` written component by component on arrays of flights (the
+        same equations; equal to rounding, a test checks it): every operation is then
+        elementwise over the flights, so XLA fuses and vectorises it, and the constants are
+        computed once, outside the integrator's loop."""
+        cast = lambda x: jnp.asarray(x).astype(dtype)  # noqa: E731
+        wind = cast(self.wind_mps)
+        wind_x, wind_y, wind_z = wind[..., 0], wind[..., 1], wind[..., 2]
+        radius, k = cast(self.radius_m), cast(self.drag_factor_per_m)
+        cd_scale, cl_scale = cast(self.cd_scale), cast(self.cl_scale)
+        gravity, decay_rate = cast(self.gravity_mps2), 1.0 / cast(self.spin_decay_s)
+        drag, lift = self.drag, self.lift
+        eps2 = 1e-18  # the squared eps of _safe_norm (1e-9), as in vector_field
+
+        def field(state):
+            _, _, _, vx, vy, vz, wx, wy, wz = state
+            ux, uy, uz = vx - wind_x, vy - wind_y, vz - wind_z
+            speed = jnp.sqrt(ux * ux + uy * uy + uz * uz + eps2)
+            inverse_speed = 1.0 / speed
+            # The spin perpendicular to the air velocity: ω - (ω·v̂) v̂.
+            along = (wx * ux + wy * uy + wz * uz) * (inverse_speed * inverse_speed)
+            px, py, pz = wx - along * ux, wy - along * uy, wz - along * uz
+            perp = jnp.sqrt(px * px + py * py + pz * pz + eps2)
+            spin_ratio = radius * perp * inverse_speed
+            a = -k * cd_scale * drag(speed, spin_ratio) * speed
+            b = k * cl_scale * lift(spin_ratio) * speed / perp
+            return (vx, vy, vz,
+                    a * ux + b * (py * uz - pz * uy),
+                    a * uy + b * (pz * ux - px * uz),
+                    a * uz + b * (px * uy - py * ux) - gravity,
+                    -wx * decay_rate, -wy * decay_rate, -wz * decay_rate)
+
+        return field
 

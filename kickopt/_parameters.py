@@ -138,7 +138,9 @@ def apply(
         kick: the base kick (SI).
         model: the base model.
         names: parameter names (static).
-        user_values: their new values, user units, ``(len(names),)``.
+        user_values: their new values, user units, ``(len(names),)``, or
+            ``(len(names), L)`` for ``L`` lanes at once (every field a parameter touches
+            then has a leading axis of ``L``, the others keep their shapes).
 
     Returns:
         ``(kick, model)`` with the values in place (SI inside).
@@ -150,7 +152,10 @@ def apply(
         if p.kind == "kick":
             updates[_KICK_FIELDS[name]] = si
         elif name in ("wind_x", "wind_y"):
-            wind = jnp.asarray(model.wind_mps, si.dtype).at["xy".index(name[-1])].set(si)
+            # One wind per lane where the values are an array of lanes (a sweep's block).
+            wind = jnp.asarray(model.wind_mps, si.dtype)
+            wind = jnp.broadcast_to(wind, jnp.shape(si) + (3,)) if jnp.ndim(si) else wind
+            wind = wind.at[..., "xy".index(name[-1])].set(si)
             model = eqx.tree_at(lambda m: m.wind_mps, model, wind)
         else:
             model = eqx.tree_at(_model_getter(name), model, si)

@@ -8,8 +8,10 @@ sweep (a chunk, a device's share, a process's share, a ``--shard``) computes exa
 numbers the whole sweep computes there.
 
 The evaluation is one ``jit``: ``shard_map`` over a 1-D mesh of ``jax.devices()`` (a
-``NamedSharding`` places each device's lanes), and on each device ``lax.map`` over blocks of
-:data:`BLOCK` vmapped lanes (a block's working set stays in cache). The host loops over
+``NamedSharding`` places each device's lanes), and on each device the flights are integrated
+:data:`LANES` side by side as a structure of arrays, each lane taking the next flight of
+the device's queue as soon as its flight is decided (:mod:`kickopt._lanes`), then judged in
+blocks (:mod:`kickopt._decide`). The host loops over
 chunks of that program, one in flight while the previous one is copied back, so that memory
 stays bounded by the chunk. Under ``jax.distributed`` the mesh spans every process's devices
 and each process computes its own lanes.
@@ -22,7 +24,6 @@ the tolerance is used.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -36,9 +37,11 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int
 
 from . import _programs
-from ._flight import Flight, default_model, simulate_unjitted
-from ._integrate import RK4
+from ._decide import decide
+from ._flight import default_model
+from ._integrate import RK4, Events
 from ._kick import Kick
+from ._lanes import decided_solution, integrate_queue, launch_lanes
 from ._models import AbstractModel
 from ._outcome import Outcome
 from ._parameters import PARAMETERS, apply, check_names
@@ -48,11 +51,14 @@ from ._scenario import Scenario
 # (benchmarks/README.md, "Sweeps"). Fixed, whatever the devices and chunks, so that every
 # lane runs the same vector code and a sweep's numbers do not depend on how it was split.
 BLOCK = 128
+# Flights integrated side by side on a device (kickopt._lanes.integrate_queue): enough to
+# keep XLA's per-operation overhead small against the arithmetic, few enough to stay in cache.
+LANES = 512
+# The most flights judged together (kickopt._decide).
+JUDGE_BLOCK = 4096
 # Kicks per call of the compiled program (all devices together).
 DEFAULT_CHUNK = 65536
-# Below this many kicks a horizon (Choice.horizon_s) saves less than compiling its second
 # program costs.
-HORIZON_MIN_KICKS = 50_000
 
 # Pilot for the step choice: kicks spread over the sweep.
 PILOT_SIZE = 512
@@ -165,9 +171,6 @@ class SweepResult(NamedTuple):
             the time after it (the whole sweep's rate when it is one chunk).
         devices, processes: how many devices and processes shared the work.
         dtype: ``float64`` or ``float32``.
-        horizon_s: how far every flight was integrated before the ones still going were
-            integrated on to ``t_max`` (:class:`Choice`), s.
-        reruns: how many flights that was.
     """
 
     outputs: dict[str, np.ndarray]
@@ -182,8 +185,6 @@ class SweepResult(NamedTuple):
     devices: int
     processes: int
     dtype: str
-    horizon_s: float
-    reruns: int
 
 
 def cast(tree, dtype):
@@ -198,29 +199,33 @@ def cast(tree, dtype):
     return jax.tree.map(one, tree)
 
 
-def _outputs(flight: Flight) -> dict[str, Array]:
-    return {
-        "outcome": flight.outcome.astype(jnp.int8),
-        "margin_m": flight.margin_m,
-        "crossing_x_m": flight.crossing_position_m[0],
-        "crossing_z_m": flight.crossing_position_m[2],
-        "flight_time_s": jnp.where(flight.crossed, flight.crossing_t_s, flight.end_t_s),
-        "wall_clearance_m": flight.wall_clearance_m,
-        "end_t_s": flight.end_t_s,  # (not saved: finds the flights the horizon cut short)
-    }
-
-
 def _evaluate(indices, sampler, kick, model, scenario, integrator):
-    """Outputs and parameter values of the sweep points ``indices`` (a multiple of BLOCK)."""
+    """Outputs and parameter values of the sweep points ``indices`` (a multiple of BLOCK):
+    their flights integrated :data:`LANES` at a time (:func:`kickopt._lanes.integrate_queue`),
+    then judged :data:`BLOCK` at a time."""
     dtype = kick.speed_mps.dtype
     values = jax.vmap(sampler)(indices)
+    events = Events(planes=scenario.planes, ground_z_m=scenario.ball_radius_m)
 
-    def one(v):
-        k, m = apply(kick, model, sampler.names, v.astype(dtype))
-        return _outputs(simulate_unjitted(k, scenario, m, integrator, whole_flight=False))
+    def lanes(v):  # (lanes, P) user units -> the lanes' kicks and model
+        return apply(kick, model, sampler.names, v.T.astype(dtype))
 
-    blocks = values.reshape(-1, BLOCK, values.shape[-1])
-    out = jax.lax.map(jax.vmap(one), blocks)
+    y0 = launch_lanes(lanes(values)[0], scenario.ball_position_m.astype(dtype),
+                      values.shape[0])
+    decisions = integrate_queue(lambda v: lanes(v)[1].lanes_field(dtype), y0, events,
+                                integrator, LANES, values)
+
+    def block(args):
+        v, d = args
+        _, m = lanes(v)
+        return decide(decided_solution(m.lanes_field(dtype), d, events, integrator), scenario)
+
+    # Judged in blocks as large as divide the lanes (up to JUDGE_BLOCK): the woodwork is
+    # searched on the few flights of a block near the frame (kickopt._decide).
+    size = next(b for b in (JUDGE_BLOCK // 2**i for i in range(64))
+                if b <= BLOCK or values.shape[0] % b == 0)
+    blocks = jax.tree.map(lambda a: a.reshape((-1, size) + a.shape[1:]), (values, decisions))
+    out = jax.lax.map(block, blocks)
     return jax.tree.map(lambda a: a.reshape(-1), out), values
 
 
@@ -310,29 +315,10 @@ class Choice(NamedTuple):
     Attributes:
         integrator: the RK4 (the caller's ``t_max_s``).
         error_m: the estimated largest goal-plane error of its step on the pilot, m.
-        horizon_s: how far the sweep integrates every flight before it integrates those
-            still going on to ``t_max_s`` (:func:`flight_horizon`).
     """
 
     integrator: RK4
     error_m: float
-    horizon_s: float
-
-
-def flight_horizon(end_t_s: np.ndarray, step_s: float, t_max_s: float) -> float:
-    """The horizon that minimises the expected work of a sweep whose pilot flights ended at
-    ``end_t_s``: every flight integrated to ``H``, those still going again to ``t_max``,
-    ``H + t_max P(end >= H)``, in whole steps; ``t_max`` when that saves under 15 %."""
-    ends = np.asarray(end_t_s, float)
-    steps = math.ceil(t_max_s / step_s - 1e-9)
-    best, best_cost = t_max_s, t_max_s
-    for k in range(1, steps):
-        horizon = k * step_s
-        # A flight cut at the horizon (its end time within half a step of it) runs again.
-        cost = horizon + t_max_s * float(np.mean(ends >= horizon - 0.5 * step_s - 0.02))
-        if cost < best_cost:
-            best, best_cost = horizon, cost
-    return best if best_cost < 0.85 * t_max_s else t_max_s
 
 
 def choose_integrator(
@@ -369,7 +355,6 @@ def choose_integrator(
     h = MAX_STEP_S
     coarse, fine = (_run_pilot(c, idx, sampler, low)
                     for c in _compile_pilots((h, h / 2), idx, sampler, low, t_max_s))
-    ends = coarse["end_t_s"]
     while True:
         error = crossing_error(coarse, fine) * 16.0 / 15.0
         if error <= target:
@@ -392,8 +377,7 @@ def choose_integrator(
         coarse = fine
         (program,) = _compile_pilots((h / 2,), idx, sampler, low, t_max_s)
         fine = _run_pilot(program, idx, sampler, low)
-    return Choice(RK4(step_s=step, t_max_s=t_max_s), error,
-                  flight_horizon(ends, step, t_max_s))
+    return Choice(RK4(step_s=step, t_max_s=t_max_s), error)
 
 
 def _fetch(tree):
@@ -418,7 +402,6 @@ def sweep(
     devices: Sequence | None = None,
     index_range: tuple[int, int] | None = None,
     progress: Callable[[int, int], None] | None = None,
-    horizon_s: float | None = None,
 ) -> SweepResult:
     """Evaluate a sweep: every point's outcome, margin, crossing and flight time.
 
@@ -436,9 +419,6 @@ def sweep(
             devices under ``jax.distributed``).
         index_range: ``(start, stop)``: evaluate only these points (a shard).
         progress: called as ``progress(done, total)`` after each chunk.
-        horizon_s: with ``integrator``: integrate every flight this far first, then those
-            still going on to ``t_max`` (chosen with the step otherwise; the numbers are the
-            same either way).
 
     Returns:
         The :class:`SweepResult` (on every process).
@@ -452,18 +432,10 @@ def sweep(
     start, stop = (0, size) if index_range is None else index_range
     if not 0 <= start < stop <= size:
         raise ValueError(f"index range {start}:{stop} is not inside the sweep's 0:{size}")
-    pilot_error, horizon = None, horizon_s
+    pilot_error = None
     if integrator is None:
-        integrator, pilot_error, horizon = choose_integrator(sampler, size, kick, scenario,
-                                                             model, tolerance_m, dtype)
-    # Every flight to the horizon first (the rest of t_max is steps of flights already
-    # over), then the few that were still going, to t_max: the same numbers as integrating
-    # every flight to t_max (a flight that ended keeps its state), in fewer steps.
-    small = horizon_s is None and stop - start < HORIZON_MIN_KICKS
-    if horizon is None or horizon >= integrator.t_max_s or small:
-        first = integrator
-    else:
-        first = dataclasses.replace(integrator, t_max_s=horizon)
+        integrator, pilot_error = choose_integrator(sampler, size, kick, scenario, model,
+                                                    tolerance_m, dtype)
     devices = tuple(jax.devices() if devices is None else devices)
     mesh = Mesh(np.asarray(devices), ("d",))
     per_device = max(1, min(chunk_size, stop - start) // len(devices))
@@ -472,7 +444,7 @@ def sweep(
     low = (cast(kick, dtype), cast(model, dtype), cast(scenario, dtype))
     n = stop - start
     out = {k: np.empty(n, np.int8 if k == "outcome" else np.float64)
-           for k in OUTPUTS + ("end_t_s",)}
+           for k in OUTPUTS}
     values = np.empty((n, len(sampler.names)), np.float64)
 
     def lanes_of(rows):  # sweep indices, padded to whole chunks with the last one
@@ -502,28 +474,13 @@ def sweep(
         if progress is not None:
             progress(end, n)
 
-    run(np.arange(start, stop), first, store)
-    reruns = 0
-    if first is not integrator:
-        cut = np.flatnonzero(out["end_t_s"] >= first.t_max_s - 0.5 * first.step_s)
-        reruns = int(cut.size)
-
-        def restore(i, result):
-            res, _ = _fetch(result)
-            rows = cut[i:i + step]
-            for k in out:
-                out[k][rows] = res[k][:rows.size]
-
-        if reruns:
-            run(cut + start, integrator, restore)
-    del out["end_t_s"]
+    run(np.arange(start, stop), integrator, store)
     ended = time.perf_counter()
     (t_first, n_first) = first_done[0]
     rate = ((n - n_first) / (ended - t_first) if n > n_first and ended > t_first
             else n / (ended - began))
     return SweepResult(out, values, start, stop, size, integrator, pilot_error,
-                       ended - began, rate, len(devices), jax.process_count(), dtype,
-                       first.t_max_s, reruns)
+                       ended - began, rate, len(devices), jax.process_count(), dtype)
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):

@@ -93,23 +93,6 @@ def test_grid_points_are_the_simulated_kicks():
     assert {int(c) for c in result.outputs["outcome"]} >= {0, 4}  # goals and short kicks
 
 
-def test_a_horizon_changes_nothing_but_the_work(monkeypatch):
-    grid = _grid()
-    full = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
-    # The horizon's program compiles once, whatever the kick and the axes' values.
-    counted = eqx.debug.assert_max_traces(_sweep._evaluate, max_traces=1)
-    monkeypatch.setattr(_sweep, "_evaluate", counted)
-    cut = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128,
-                horizon_s=0.6)
-    assert cut.horizon_s == 0.6 and 0 < cut.reruns < grid.size
-    for k in _sweep.OUTPUTS:
-        np.testing.assert_array_equal(cut.outputs[k], full.outputs[k])
-    other = GridSampler(grid.names, tuple(a + 0.5 for a in grid.axes))
-    sweep(other, other.size, KICK._replace(elevation_rad=jnp.asarray(0.2)), SCENARIO,
-          integrator=STEP, chunk_size=128, horizon_s=0.6)
-    assert eqx.debug.get_num_traces(counted) == 1
-
-
 def test_shards_and_merge_rebuild_the_whole_sweep():
     grid = _grid()
     full = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
@@ -166,9 +149,7 @@ def test_chosen_step_meets_the_tolerance_against_dop853():
                                    "sidespin": 3.0}, {"speed": 4.0, "elevation": 4.0,
                                                       "azimuth": 4.0, "sidespin": 4.0}, seed=1)
     n = 256
-    integrator, estimate, horizon = _sweep.choose_integrator(sampler, n, KICK, SCENARIO, model,
-                                                             1e-3)
-    assert horizon <= integrator.t_max_s
+    integrator, estimate = _sweep.choose_integrator(sampler, n, KICK, SCENARIO, model, 1e-3)
     assert 0.05 <= integrator.step_s <= _sweep.MAX_STEP_S and estimate <= 0.5e-3
     # The pilot's own program at the chosen step (compiled already when it is h or h/2).
     idx = jax.device_put(_sweep._pilot_indices(n))

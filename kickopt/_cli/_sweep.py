@@ -480,8 +480,6 @@ def _report(arrays, result, mode) -> dict:
                             "pilot_error_m": result.pilot_error_m,
                             "tolerance_m": meta["tolerance_m"],
                             "chosen": result.pilot_error_m is not None}
-    report["integrator"]["horizon_s"] = result.horizon_s
-    report["integrator"]["integrated_again"] = result.reruns
     report["dtype"] = result.dtype
     report["devices"] = result.devices
     report["processes"] = result.processes
