@@ -40,7 +40,10 @@ def launch_lanes(kick: Kick, ball_position_m: Float[Array, 3], lanes: int) -> La
         The nine components of the launch states.
     """
     kicks = Kick(*(jnp.broadcast_to(v, (lanes,)) for v in kick))
-    states = jax.vmap(launch_state, in_axes=(0, None))(kicks, ball_position_m)
+    # In the kick's dtype (launch_state's axes are float64 under x64: a float32 sweep must
+    # not be integrated in float64).
+    states = jax.vmap(launch_state, in_axes=(0, None))(kicks, ball_position_m).astype(
+        kicks.speed_mps.dtype)
     return tuple(states[:, i] for i in range(9))
 
 
