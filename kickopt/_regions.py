@@ -185,15 +185,16 @@ def _robust_unjitted(starts, problem: SearchProblem, key):
         return jnp.where(crossed, jax.nn.log_sigmoid(inside / ROBUST_REGION_WIDTH_M), -10.0), None
 
     def log_p(u, eps, width):
-        def one(e):
-            value, grad, _ = with_jacobian(lambda s: draw_scores(s, width),
-                                           flight_with_tangents(u, problem, problem.sigma * e))
-            return value, grad
-
-        values, grads = jax.vmap(one)(eps)
+        # The noise-free flight rides along with the draws as a zero shift: one copy of the
+        # integrator in the loop body, not two (compile 12.9 -> 10.7 s of CPU, under load).
+        shifts = jnp.concatenate([jnp.zeros_like(eps[:1]), eps]) * problem.sigma
+        flights = jax.vmap(lambda e: flight_with_tangents(u, problem, e))(shifts)
+        draws = jax.tree.map(lambda a: a[1:], flights)
+        values, grads, _ = jax.vmap(lambda f: with_jacobian(lambda s: draw_scores(s, width),
+                                                            f))(draws)
         weights = jax.nn.softmax(values)
         value = jax.scipy.special.logsumexp(values) - jnp.log(values.shape[0])
-        aim_value, aim_grad, _ = with_jacobian(aim, flight_with_tangents(u, problem))
+        aim_value, aim_grad, _ = with_jacobian(aim, jax.tree.map(lambda a: a[0], flights))
         return value + aim_value, weights @ grads + aim_grad
 
     def value_and_grad(u, key, i):
