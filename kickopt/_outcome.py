@@ -216,7 +216,7 @@ def classify(
 ) -> Int[Array, ""]:
     """The :class:`Outcome` of a contact-free flight (one that ends at its first ground
     contact: what the solver plans on and the batched evaluations use), from its goal-plane
-    crossing: a goal only as a clean entry.
+    crossing: a goal where its path through the line stays clear of the frame.
 
     Arguments:
         crossed: whether the ball centre crossed the goal plane ``y = 0`` before landing.
@@ -230,18 +230,16 @@ def classify(
     """
     r = scenario.ball_radius_m
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    # Law 10: the whole ball must pass the whole line, i.e. the centre reaches y = r.
-    accel = jnp.zeros_like(velocity_mps) if accel_mps2 is None else accel_mps2
-    behind = centre_past_line(position_m, velocity_mps, r, accel)
-    # A clean entry crosses y = 0 between the posts' inner faces and under the bar (beyond
-    # them the ball overlaps the woodwork): this also keeps grazing paths (v_y -> 0, whose
-    # expansion to y = r lands anywhere) from being judged goals far from the goal.
+    # The frame lies on the line (y <= 0): a centre that crosses y = 0 inside the mouth and
+    # whose path through the line's slab stays a radius clear of posts and bar has passed
+    # wholly over the line between the posts and under the bar (Law 10), wherever it drifts
+    # behind the line. Judged at the crossing itself, not at an expansion to y = r, which for
+    # grazing paths (v_y -> 0) lands anywhere.
     mouth = (jnp.abs(position_m[0]) < half) & (position_m[2] < height)
-    clean = mouth & (jnp.abs(behind[0]) <= half - r) & (behind[2] <= height - r)
-    touches = woodwork_distance(position_m, velocity_mps, scenario, accel) < r
+    touches = woodwork_distance(position_m, velocity_mps, scenario, accel_mps2) < r
     outside_posts = jnp.abs(position_m[0]) > half
     return jnp.select(
-        [wall_gap_m < 0.0, ~crossed, touches & mouth, clean, outside_posts],
+        [wall_gap_m < 0.0, ~crossed, touches, mouth, outside_posts],
         [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
         Outcome.OVER,
     )

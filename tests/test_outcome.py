@@ -191,3 +191,34 @@ def test_grazing_entry_path_is_bent_by_gravity():
     bent = float(woodwork_distance(p, v, scenario, jnp.array([0.0, 0.0, -9.81])))
     # Going back in time the straight line overestimates the height, so it reaches the bar.
     assert straight < 0.11 < bent
+
+
+def test_contact_free_goals_are_the_whole_flights_goals_before_any_contact():
+    # Two models of one event: the contact-free flight judged at its goal-plane crossing
+    # (what sweeps and P(goal) use) and the whole flight with its contacts. Where the whole
+    # flight meets nothing before it crosses the line, both must call the same goals: an
+    # in-swinger that crosses inside the post and drifts behind the line into the side
+    # netting (39 m/s, 11.5 deg, azimuth 16 deg, sidespin 14 rev/s) was called "over".
+    # Nothing is met until the whole ball is well past the line: a post's round back is met
+    # just behind it (in off the post), which the contact-free flight cannot know.
+    rng = np.random.default_rng(1)
+    n = 255
+    params = np.stack([rng.uniform(26, 40, n), np.radians(rng.uniform(10, 25, n)),
+                       np.radians(rng.uniform(12, 20, n)), 2 * np.pi * rng.uniform(8, 16, n),
+                       np.zeros(n), np.zeros(n)])
+    graze = np.array([39.0, math.radians(11.5), math.radians(16.0), 2 * np.pi * 14.0, 0.0, 0.0])
+    kicks = ko.Kick(*np.concatenate([params, graze[:, None]], axis=1))
+    scenario = ko.corner()
+    model = ko.default_model(scenario)
+    whole = ko.simulate_batch(kicks, scenario, model, whole_flight=True)
+    free = ko.simulate_batch(kicks, scenario, model, whole_flight=False)
+    first_contact = np.where(np.asarray(whole.contact_count) > 0,
+                             np.asarray(whole.contact_t_s)[:, 0], np.inf)
+    vy = np.maximum(np.asarray(whole.crossing_velocity_mps)[:, 1], 1e-9)
+    clear = np.asarray(whole.crossing_t_s) + 4 * scenario.ball_radius_m / vy
+    before = np.asarray(whole.crossed) & (first_contact > clear)
+    goal_whole = np.asarray(whole.outcome) == ko.Outcome.GOAL
+    goal_free = np.asarray(free.outcome) == ko.Outcome.GOAL
+    assert before.sum() > 50 and goal_whole[before].sum() > 10
+    np.testing.assert_array_equal(goal_free[before], goal_whole[before])
+    assert goal_free[-1] and goal_whole[-1]
