@@ -43,7 +43,8 @@ _CONTACT_STYLE = {"ground": ("o", "tab:green"), "post": ("X", "tab:red"),
 
 
 def draw_views(top, side, flight: Flight, scenario: Scenario) -> None:
-    """Draw the top view (x, y) and side view (y, z) of a flight on two matplotlib axes:
+    """Draw the top view (x, y) and side view (y, z; x, z for a ball that travels mostly
+    across the goal, as from a corner) of a flight on two matplotlib axes:
     the path (bounces included), each contact marked, the frame's posts and bar in their
     shape, the net and the wall.
 
@@ -75,11 +76,20 @@ def draw_views(top, side, flight: Flight, scenario: Scenario) -> None:
                                      frame.shape, color="k"))
     top.plot([-side_x, -side_x, side_x, side_x], [0, back, back, 0], "k--", lw=0.8,
              label="net")
-    side.plot(pts[:, 1], pts[:, 2], "-", color="tab:blue")
-    side.plot([-0.5 * d, -0.5 * d], [0, height], "k-", lw=2)
-    side.add_patch(_section_patch(plt, (-0.5 * d, height + 0.5 * w), d, w, frame.shape,
-                                  color="k"))
-    side.plot([0, back, back], [roof, roof, 0], "k--", lw=0.8)
+    # A ball that travels mostly across the goal (a corner) is seen from the pitch (x, z):
+    # seen from the side (y, z) its path folds back on itself where it curls in.
+    across = abs(pts[-1, 0] - pts[0, 0]) > abs(pts[-1, 1] - pts[0, 1])
+    h = 0 if across else 1
+    side.plot(pts[:, h], pts[:, 2], "-", color="tab:blue")
+    if across:
+        for sign in (-1.0, 1.0):
+            side.plot([sign * (half + 0.5 * w)] * 2, [0, height + w], "k-", lw=2)
+        side.plot([-half - w, half + w], [height + 0.5 * w] * 2, "k-", lw=2)
+    else:
+        side.plot([-0.5 * d, -0.5 * d], [0, height], "k-", lw=2)
+        side.add_patch(_section_patch(plt, (-0.5 * d, height + 0.5 * w), d, w, frame.shape,
+                                      color="k"))
+        side.plot([0, back, back], [roof, roof, 0], "k--", lw=0.8)
     side.axhline(0, color="g", lw=1)
     if scenario.wall is not None:
         wall = scenario.wall
@@ -87,11 +97,15 @@ def draw_views(top, side, flight: Flight, scenario: Scenario) -> None:
         tan = np.array([-n[1], n[0]]) * float(wall.half_width_m)
         top.plot([c[0] - tan[0], c[0] + tan[0]], [c[1] - tan[1], c[1] + tan[1]], "r-", lw=4,
                  label="wall")
-        side.plot([c[1], c[1]], [0, float(wall.height_m)], "r-", lw=4)
+        if across:
+            side.fill_between([c[0] - abs(tan[0]), c[0] + abs(tan[0])], 0, float(wall.height_m),
+                              color="r", alpha=0.4)
+        else:
+            side.plot([c[1], c[1]], [0, float(wall.height_m)], "r-", lw=4)
     if bool(flight.crossed):
         x, y, z = np.asarray(flight.crossing_position_m)
         top.plot([x], [y], "o", color="tab:orange", label="goal-line crossing")
-        side.plot([y], [z], "o", color="tab:orange")
+        side.plot([(x, y)[h]], [z], "o", color="tab:orange")
     labelled = set()
     for i in range(int(flight.contact_count)):
         code = int(flight.contact_surface[i])
@@ -103,20 +117,20 @@ def draw_views(top, side, flight: Flight, scenario: Scenario) -> None:
         label = None if name in labelled else name
         labelled.add(name)
         top.plot([x], [y], marker, color=colour, ms=6, label=label)
-        side.plot([y], [z], marker, color=colour, ms=6)
+        side.plot([(x, y)[h]], [z], marker, color=colour, ms=6)
     apex = np.asarray(flight.apex_position_m)
-    side.plot([apex[1]], [apex[2]], "^", color="tab:green", label="apex")
+    side.plot([apex[h]], [apex[2]], "^", color="tab:green", label="apex")
     end = np.asarray(flight.end_position_m)
     top.plot([end[0]], [end[1]], "*", color="k", ms=8, label="end")
-    side.plot([end[1]], [end[2]], "*", color="k", ms=8)
+    side.plot([end[h]], [end[2]], "*", color="k", ms=8)
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m), goal at y = 0")
     top.set_title("top view")
     top.set_aspect("equal", adjustable="datalim")
     top.legend(loc="best", fontsize=8)
-    side.set_xlabel("y (m)")
+    side.set_xlabel("x (m)" if across else "y (m)")
     side.set_ylabel("z (m)")
-    side.set_title("side view")
+    side.set_title("seen from the pitch" if across else "side view")
     side.legend(loc="best", fontsize=8)
 
 
