@@ -1,7 +1,8 @@
 """Law 10 at the goal plane for many flights at once, as a sweep records it.
 
 The judgement is :func:`kickopt._flight.flight_from_solution`'s for a contact-free flight
-(``whole_flight=False``, what batched evaluations use: a goal only as a clean entry; the
+(``whole_flight=False``, what batched evaluations use: a goal where the path through the line
+clears the frame; the
 same functions of :mod:`kickopt._outcome`, in the same order), on a block of flights side by
 side. Its costly
 part is the woodwork check, a golden-section search along the path through the goal line
@@ -18,7 +19,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
 from ._frame import piece_distances
-from ._outcome import Outcome, centre_past_line, opening_margin, wall_clearance, woodwork_distance
+from ._outcome import Outcome, opening_margin, wall_clearance, woodwork_distance
 from ._scenario import Scenario
 
 # The share of a block's flights whose woodwork is searched among those gathered; a block
@@ -106,15 +107,13 @@ def decide(sol, scenario: Scenario) -> dict[str, Float[Array, " L"]]:
                        sol.end_state[:, 1])
     # kickopt._outcome.classify, with the woodwork searched where it can matter.
     half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    behind = jax.vmap(lambda p, v, a: centre_past_line(p, v, r, a))(position, velocity, accel)
     mouth = (jnp.abs(position[:, 0]) < half) & (position[:, 2] < height)
-    clean = mouth & (jnp.abs(behind[:, 0]) <= half - r) & (behind[:, 2] <= height - r)
     blocked = gap < 0.0
     near = crossed & ~blocked & mouth & may_touch_frame(position, velocity, accel, scenario)
     touches = touches_frame(position, velocity, accel, scenario, near)
     outside_posts = jnp.abs(position[:, 0]) > half
     outcome = jnp.select(
-        [blocked, ~crossed, touches & mouth, clean, outside_posts],
+        [blocked, ~crossed, touches & mouth, mouth, outside_posts],
         [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
         Outcome.OVER)
     nan = jnp.asarray(jnp.nan, state.dtype)

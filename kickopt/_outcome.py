@@ -239,7 +239,7 @@ def classify(
     touches = woodwork_distance(position_m, velocity_mps, scenario, accel_mps2) < r
     outside_posts = jnp.abs(position_m[0]) > half
     return jnp.select(
-        [wall_gap_m < 0.0, ~crossed, touches, mouth, outside_posts],
+        [wall_gap_m < 0.0, ~crossed, touches & mouth, mouth, outside_posts],
         [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
         Outcome.OVER,
     )
