@@ -12,6 +12,18 @@ import kickopt as ko
 DATA = Path(__file__).resolve().parent / "data"
 
 
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """``kickopt ARGV`` in process: ``(exit code, stdout, stderr)``."""
+    from kickopt._cli import main
+
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def protocol_vectors() -> dict:
     """The wire format's byte-exact frames (``tests/data/protocol-vectors.json``)."""
     return json.loads((DATA / "protocol-vectors.json").read_text())

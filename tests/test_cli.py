@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import run_cli as run
 
 from kickopt._cli import main
 
@@ -13,15 +14,6 @@ from kickopt._cli import main
 @pytest.fixture(autouse=True)
 def _no_user_cache(monkeypatch):
     monkeypatch.setenv("KICKOPT_NO_CACHE", "1")
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse's own errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_json_contract_and_round_trip_with_the_api(capsys):

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from helpers import run_cli as run
 
 import kickopt as ko
 from kickopt import _fit
-from kickopt._cli import main
 from kickopt._cli._fit import verdict
 from kickopt._model_file import model_to_dict
 
@@ -19,15 +19,6 @@ SCENARIO = ko.free_kick(position_m=(-5.0, -24.0))
 @pytest.fixture(autouse=True)
 def _no_user_cache(monkeypatch):
     monkeypatch.setenv("KICKOPT_NO_CACHE", "1")
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def _track(model, kick, rng, noise_m, duration_s=1.0, every=1, name="track"):

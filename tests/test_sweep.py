@@ -14,11 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import run_cli as run
 from scipy.integrate import solve_ivp
 
 import kickopt as ko
 from kickopt import _studies, _sweep, _sweep_file
-from kickopt._cli import main
 from kickopt._config import FAST_COMPILE_FLAGS
 from kickopt._sweep import GridSampler, NormalSampler, sweep
 
@@ -36,15 +36,6 @@ CLI_GRID = ("--scenario", "penalty", "--grid", "speed=18:30:4", "--grid", "cd_sc
 def _grid():
     return GridSampler(("speed", "cd_scale"), (jax.device_put(np.linspace(18.0, 30.0, 4)),
                                                jax.device_put(np.linspace(0.8, 1.2, 3))))
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(autouse=True)

@@ -9,21 +9,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from helpers import run_cli as run
 
-from kickopt._cli import main
 from vision import intrinsics, look_at, named_points, project
 from vision._calibration import Camera
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture
