@@ -31,7 +31,7 @@ def _cams():
     return tuple(out)
 
 
-def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False):
+def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None):
     cam_i, ts, uv, sig, rad, srad = [], [], [], [], [], []
     for k, cam in enumerate(cams):
         p = path.position_at(times)
@@ -44,7 +44,7 @@ def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False):
         rad += list(r * (1 + rng.normal(0.0, 0.02, len(times))))
         srad += list(0.02 * r) if with_size else [np.inf] * len(times)
     return pad_observations(np.array(cam_i), np.array(ts), np.array(uv), np.array(sig),
-                            np.array(rad), np.array(srad), size)
+                            np.array(rad), np.array(srad), size, knot=knot)
 
 
 def test_fit_recovers_a_curling_shot_and_its_crossing():
@@ -113,3 +113,94 @@ def test_rolling_fit_and_the_stopping_margin():
                  times[-1] - times[0], np.full(2 * len(times), 0.4))
     assert fit.margin_m == pytest.approx(0.02, abs=max(4 * fit.margin_sigma_m, 0.002))
     assert fit.margin_sigma_m < 0.005
+
+
+def _segment_fit(**kw):
+    from vision._crossing import SegmentFit
+
+    base = dict(track=1, segment=0, rolling=False, observed_s=(0.0, 0.1), margin_m=-1.0,
+                margin_sigma_m=0.003, margin_t_s=0.1, margin_point_m=np.zeros(3),
+                crossing_t_s=None, crossing_m=None, crossing_sigma_m=None, rms_px=0.5,
+                chi2_dof=1.0, iterations=5)
+    base.update(kw)
+    return SegmentFit(**base)
+
+
+def test_contact_knot_is_where_the_earlier_path_meets_the_ground():
+    from vision._crossing import contact_knot
+
+    # A falling ball (vacuum parabola) seen last at t = 0.1 s, 2 cm above the ground.
+    g, r = 9.81, GOAL.ball_radius_m
+    vz0 = -3.0
+    z_last = r + 0.02
+    t = np.linspace(0.1, 0.125, 101)
+    tau = t - 0.1
+    pos = np.stack([np.full_like(t, 0.5), -2.0 + 10.0 * tau, z_last + vz0 * tau - 0.5 * g * tau**2],
+                   axis=1)
+    vel = np.stack([np.zeros_like(t), np.full_like(t, 10.0), vz0 - g * tau], axis=1)
+    cov = np.tile(np.eye(3) * 1e-6, (len(t), 1, 1))
+    before = _segment_fit(reach_t_s=t, reach_m=pos, reach_v_mps=vel, reach_cov_m2=cov)
+    t_c, p_c, c_c = contact_knot(before, 0.1083, np.array([0.0, 9.0, 2.5]), GOAL)
+    # Closed form: z_last + vz0 tau - g tau^2 / 2 = r.
+    tau_c = (vz0 + np.sqrt(vz0**2 + 2 * g * 0.02)) / g
+    assert t_c == pytest.approx(0.1 + tau_c, abs=3e-4)  # the reach path's spacing, 0.25 ms
+    assert p_c[2] == pytest.approx(r, abs=1e-3)
+    np.testing.assert_allclose(c_c, np.eye(3) * 1e-6)
+    # Off something the frame does not model (no surface in the gap): the gap's middle,
+    # with the change of velocity over half the gap in its uncertainty.
+    high = pos + np.array([0.0, 0.0, 1.0])
+    before = _segment_fit(reach_t_s=t, reach_m=high, reach_v_mps=vel, reach_cov_m2=cov)
+    t_c, p_c, c_c = contact_knot(before, 0.104, vel[0] + np.array([0.0, -10.0, 0.0]), GOAL)
+    assert t_c == pytest.approx(0.102, abs=3e-4)
+    assert np.sqrt(c_c[0, 0]) == pytest.approx(10.0 * 0.002, rel=0.05)
+    # No valid fit before, or a gap beyond its reach: no knot.
+    assert contact_knot(_segment_fit(margin_sigma_m=np.inf, reach_t_s=t, reach_m=pos,
+                                     reach_v_mps=vel, reach_cov_m2=cov), 0.105, vel[0],
+                        GOAL) is None
+    assert contact_knot(before, 0.2, vel[0], GOAL) is None
+
+
+def test_knot_pins_a_one_camera_segment_after_a_contact():
+    # The ball leaves the bar downwards into the goal; one camera sees it (the other's view
+    # is blocked by the post), so depth along its rays comes from gravity alone. The
+    # contact's position, from the segment before, pins the start of the path.
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    y0 = np.array([-0.4, -0.18, 2.37, -2.1, 3.0, -15.3, -11.0, 0.0, 12.0])
+    path = build_path("football", GOAL, y0, duration_s=0.2)
+    truth = law10_truth(path, GOAL)
+    assert truth.goal
+    times = np.arange(0.0, 0.14, 1 / FPS)
+    stack = CameraStack.from_cameras(cams[1:])
+    p0, v0 = path.state_at(times[0])
+    theta0 = initial_theta(False, p0 + np.array([0.1, 0.1, -0.05]), v0 * 0.95)
+    errors = {}
+    for name, knot in (("none", None), ("knot", (0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2))):
+        data = _observe(path, cams[1:], times, 0.5, np.random.default_rng(7), fitter.max_obs,
+                        knot=knot)
+        r = fit_segment(fitter.air, theta0, AERO, stack, data)
+        r = type(r)(*(np.asarray(v) for v in r))
+        errors[name] = np.linalg.norm(r.theta[:3] - p0)
+    # Without the knot the depth along the camera's rays is free (metres off here); with it
+    # the start is within the knot's few millimetres.
+    assert errors["knot"] < 0.008
+    assert errors["none"] > 0.05
+
+
+def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before():
+    from vision._decision import Verdict, decision_from_fit
+
+    # Off the bar and down behind the line: the segment after the bounce is certain (deep
+    # inside), its first observation already in the goal; the crossing is the earlier one's.
+    crossed = _segment_fit(segment=1, observed_s=(0.28, 0.41), margin_m=0.05,
+                           crossing_t_s=0.378, crossing_m=np.array([-0.59, 0.11, 0.80]),
+                           crossing_sigma_m=(0.01, 0.03))
+    inside = _segment_fit(segment=2, observed_s=(0.421, 0.45), margin_m=0.3,
+                          crossing_t_s=0.421, crossing_m=np.array([-0.69, 0.24, 0.1]),
+                          crossing_sigma_m=(0.02, 0.02))
+    d = decision_from_fit(inside, Verdict.GOAL, 108, 0.45, earlier=[crossed, inside])
+    assert (d.t_s, d.x_m, d.z_m) == (0.378, -0.59, 0.80)
+    assert d.margin_m == 0.3 and d.extra["crossing_segment"] == 1
+    # Nothing crossed before it: its crossing was not observed, and says so.
+    d = decision_from_fit(inside, Verdict.GOAL, 108, 0.45, earlier=[inside])
+    assert d.t_s == 0.421 and d.extra["crossing_observed"] is False

@@ -86,6 +86,12 @@ class SegmentFit:
     path_t_s: np.ndarray | None = None
     path_m: np.ndarray | None = None
     path_sigma_m: np.ndarray | None = None
+    # The fitted path followed a little past the last observation (to the next contact):
+    # times (s), positions (m), velocities (m/s) and position covariances (m^2).
+    reach_t_s: np.ndarray | None = None
+    reach_m: np.ndarray | None = None
+    reach_v_mps: np.ndarray | None = None
+    reach_cov_m2: np.ndarray | None = None
 
 
 class SegmentFitter:
@@ -127,7 +133,7 @@ class SegmentFitter:
             jax.block_until_ready(fit_segment(fitter, theta, self.aero, self.stack, obs).theta)
 
     def fit(self, track: Track, segment: int, *, closed: bool,
-            after_flight: bool = False) -> SegmentFit | None:
+            after_flight: bool = False, knot=None) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -136,6 +142,8 @@ class SegmentFitter:
             closed: the segment ended at a contact (its path may be followed half a frame
                 past its last observation, to the contact).
             after_flight: the ball may have been in the air just before the segment.
+            knot: ``(t_s, position_m, covariance_m2)``: where the contact that began the
+                segment happened (see :func:`contact_knot`), or None.
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -154,6 +162,10 @@ class SegmentFitter:
         low = float(np.median(heights)) < self.goal.ball_radius_m + 0.3
         models = [True, False] if low else [False]
         t_ref = min(min(o.frame_times.values()) for o in window)
+        if knot is not None and not (t_last - self.window_s <= knot[0] <= t_ref):
+            knot = None  # the contact is older than the window (or not before it)
+        if knot is not None:
+            t_ref = knot[0]
         cams, ts, uv, sig, rad, sig_rad = [], [], [], [], [], []
         cams_seen = {k for o in window for k in o.blobs}
         use_size = len(cams_seen) == 1
@@ -172,7 +184,9 @@ class SegmentFitter:
         # a vertical Magnus force can mimic: the spin is held closer to zero than with two.
         data = pad_observations(np.array(cams), np.array(ts), np.array(uv), np.array(sig),
                                 np.array(rad), np.array(sig_rad), self.max_obs,
-                                spin_prior_radps=15.0 if use_size else SPIN_PRIOR_RADPS)
+                                spin_prior_radps=15.0 if use_size else SPIN_PRIOR_RADPS,
+                                knot=None if knot is None else
+                                (knot[0] - t_ref, knot[1], knot[2]))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
@@ -207,7 +221,7 @@ class SegmentFitter:
         t_first = min(o.t_s for o in window) - t_ref
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
         fit = assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
-                     t_last - t_ref, np.array(sig))
+                     t_last - t_ref, np.array(sig), reach_s=min(3.0 / self.fps, 0.09))
         # A lone camera's rolling fit that explains the images to the detector's noise puts
         # a ball rolling from the first on the ground (one in the air on the same rays would
         # fall, not roll along a line). After a flight the ball may as well be in the net:
@@ -297,7 +311,7 @@ def _interp(r: FitResult, t: np.ndarray):
 
 def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: bool,
            t_ref: float, t_first: float, t_end: float, t_last_obs: float,
-           sigma_px: np.ndarray) -> SegmentFit:
+           sigma_px: np.ndarray, reach_s: float = 0.0) -> SegmentFit:
     """Read the margin and the crossing off a fitted segment (see the module docstring)."""
     cov = r.covariance
     span = max(t_end - t_first, 1e-6)
@@ -354,6 +368,14 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     st_out, jc_out = _interp(r, t_out)
     sig_out = np.sqrt(np.maximum(np.einsum("nij,jk,nik->n", jc_out[:, :3], cov,
                                            jc_out[:, :3]) / 3.0, 0.0) + SYSTEMATIC_SIGMA_M**2)
+    # Past the last observation, to where the next contact may be.
+    t_reach = np.linspace(t_last_obs, t_last_obs + reach_s, max(int(reach_s / 2.5e-4), 1) + 1)
+    st_r, jc_r = _interp(r, t_reach)
+    cov_r = np.einsum("nij,jk,nlk->nil", jc_r[:, :3], cov, jc_r[:, :3])
+    cov_r = cov_r + (SYSTEMATIC_SIGMA_M**2 + (0.5 * MODEL_ACCEL_SIGMA_MPS2 * (t_reach
+                     - t_last_obs) ** 2) ** 2)[:, None, None] * np.eye(3)
+    if not math.isfinite(margin_sigma):
+        cov_r = np.full_like(cov_r, np.inf)
     return SegmentFit(
         track=track_id, segment=segment, rolling=rolling,
         observed_s=(t_first + t_ref, t_last_obs + t_ref), margin_m=margin,
@@ -361,7 +383,9 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         margin_point_m=pos[k].copy(), crossing_t_s=crossing_t, crossing_m=crossing,
         crossing_sigma_m=crossing_sigma, rms_px=rms,
         chi2_dof=float(r.chi2 / r.dof), iterations=int(r.iterations),
-        path_t_s=t_out + t_ref, path_m=st_out[:, :3], path_sigma_m=sig_out)
+        path_t_s=t_out + t_ref, path_m=st_out[:, :3], path_sigma_m=sig_out,
+        reach_t_s=t_reach + t_ref, reach_m=st_r[:, :3], reach_v_mps=st_r[:, 3:6],
+        reach_cov_m2=cov_r)
 
 
 def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:
@@ -372,3 +396,44 @@ def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:
         d[i] = eps
         out[i] = (goal.box_depth_m(p + d) - goal.box_depth_m(p - d)) / (2 * eps)
     return out
+
+
+def contact_knot(before: SegmentFit, t_next_s: float, v_next_mps: np.ndarray, goal: GoalFrame):
+    """Where and when the contact between two segments happened, from the earlier one's fit.
+
+    A contact changes the ball's velocity, never its position: the later segment starts
+    where the earlier one's path meets the contact. Between the last observation before it
+    (``before``'s) and the first after it (at ``t_next_s``), that is where the earlier path
+    first touches a surface the goal frame knows (the ground, a post, the bar), or, for a
+    contact off anything else (the net, a keeper, a boot), somewhere in that gap: then the
+    position is known only to the velocity's change times half the gap.
+
+    Arguments:
+        before: the earlier segment's fit.
+        t_next_s: the later segment's first observation, s.
+        v_next_mps: the later segment's velocity near its start (a kinematic estimate), m/s.
+        goal: the goal frame.
+
+    Returns:
+        ``(t_s, position_m, covariance_m2)``, or None where the earlier fit cannot say (no
+        valid fit, or it does not reach the later segment).
+    """
+    if (before.reach_t_s is None or not math.isfinite(before.margin_sigma_m)
+            or not np.all(np.isfinite(before.reach_cov_m2))):
+        return None
+    t = before.reach_t_s
+    if t_next_s < t[0] - 1e-9 or t_next_s > t[-1] + 1e-9:
+        return None
+    span = t <= t_next_s + 1e-9
+    pos, vel, cov = before.reach_m[span], before.reach_v_mps[span], before.reach_cov_m2[span]
+    r = goal.ball_radius_m
+    # (A ball rolling on the ground touches it throughout: its contact is something else.)
+    touch = ((pos[:, 2] <= r) | (goal.post_bar_distance_m(pos) <= r)) & (not before.rolling)
+    if np.any(touch):
+        k = int(np.argmax(touch))
+        return float(t[k]), pos[k].copy(), cov[k].copy()
+    # Off something the judge does not model: the middle of the gap.
+    k = len(pos) // 2
+    half = 0.5 * (float(t[len(pos) - 1]) - float(t[0]))
+    dv = float(np.linalg.norm(np.asarray(v_next_mps) - vel[k]))
+    return float(t[k]), pos[k].copy(), cov[k] + (dv * half) ** 2 * np.eye(3)

@@ -103,12 +103,33 @@ def best_fit(fits: list[SegmentFit]) -> SegmentFit | None:
     return max(valid or fits, key=lambda f: f.margin_m, default=None)
 
 
+def started_inside(fit: SegmentFit) -> bool:
+    """Whether a segment was already in the goal box at its first observation (its
+    "crossing" is that observation, not the ball's crossing of the line)."""
+    return fit.crossing_t_s is not None and fit.crossing_t_s <= fit.observed_s[0] + 1e-6
+
+
 def decision_from_fit(fit: SegmentFit, v: Verdict, frame: int, decided_t_s: float,
-                      reason: str = "") -> Decision:
-    """A :class:`Decision` from the segment fit it rests on."""
-    if v is Verdict.GOAL and fit.crossing_m is not None:
-        t, x, z = fit.crossing_t_s, fit.crossing_m[0], fit.crossing_m[2]
-        extra = {"crossing_sigma_m": [_round(s, 4) for s in fit.crossing_sigma_m]}
+                      reason: str = "", earlier: list[SegmentFit] = ()) -> Decision:
+    """A :class:`Decision` from the segment fit it rests on.
+
+    ``earlier``: the track's other fits. A goal decided on a segment that began inside the
+    goal (after a contact there: the bar, the ground, the net) has its crossing on the
+    segment before, which crossed the line: that one's crossing is reported (the latest
+    earlier segment that crossed, where its fit holds)."""
+    crossing = fit
+    if v is Verdict.GOAL and started_inside(fit):
+        crossed = [f for f in earlier if f.segment < fit.segment and f.crossing_m is not None
+                   and not started_inside(f) and math.isfinite(f.margin_sigma_m)]
+        if crossed:
+            crossing = max(crossed, key=lambda f: f.segment)
+    if v is Verdict.GOAL and crossing.crossing_m is not None:
+        t, x, z = crossing.crossing_t_s, crossing.crossing_m[0], crossing.crossing_m[2]
+        extra = {"crossing_sigma_m": [_round(s, 4) for s in crossing.crossing_sigma_m]}
+        if crossing is not fit:
+            extra["crossing_segment"] = crossing.segment
+        elif started_inside(fit):
+            extra["crossing_observed"] = False
     else:
         t, x, z = fit.margin_t_s, fit.margin_point_m[0], fit.margin_point_m[2]
         extra = {}

@@ -77,6 +77,10 @@ class Observations(NamedTuple):
         mask: real observations.
         spin_prior_radps: the spin prior's standard deviation, rad/s (scalar; small for one
             camera, whose scale comes from gravity alone, which a free Magnus force mimics).
+        knot_t_s: time of the contact that began the segment (since the reference time), s.
+        knot_m: where the ball was then, by the previous segment's fit, m.
+        knot_whiten: ``(3, 3)`` the inverse of the Cholesky factor of its covariance (zero:
+            no knot), 1/m.
     """
 
     camera: Int[Array, " M"]
@@ -87,6 +91,9 @@ class Observations(NamedTuple):
     sigma_radius_px: Float[Array, " M"]
     mask: Bool[Array, " M"]
     spin_prior_radps: Float[Array, ""]
+    knot_t_s: Float[Array, ""]
+    knot_m: Float[Array, " 3"]
+    knot_whiten: Float[Array, "3 3"]
 
 
 class FitResult(NamedTuple):
@@ -202,6 +209,15 @@ class TrackFitter(eqx.Module):
         res = jnp.concatenate([r_uv, r_rad[:, None]], axis=1)
         return jnp.where(obs.mask[:, None], res, 0.0), grid, rate
 
+    def _knot(self, grid, rate, obs: Observations):
+        # A contact moves the ball's velocity, not its position: the segment starts where
+        # the previous one ended (whitened residual; all zero without a knot).
+        h = self.step_s
+        k = jnp.clip(jnp.floor(obs.knot_t_s / h).astype(jnp.int32), 0, self.num_steps - 1)
+        s = (obs.knot_t_s - k * h) / h
+        p = _hermite(s, h, grid[k], rate[k], grid[k + 1], rate[k + 1])[:3]
+        return obs.knot_whiten @ (p - obs.knot_m)
+
     def _prior(self, theta, obs: Observations):
         if self.rolling:
             # Unused unknowns pinned at zero; the rolling resistance as its prior says.
@@ -212,11 +228,12 @@ class TrackFitter(eqx.Module):
         return theta / sig
 
     def loss(self, theta, aero, cams, obs):
-        """Huber loss of the residuals plus the priors' squares."""
-        res = self._residuals(theta, aero, cams, obs)
+        """Huber loss of the residuals plus the priors' (and the knot's) squares."""
+        res, grid, rate = self._residuals_and_grid(theta, aero, cams, obs)
         a = jnp.abs(res)
         huber = jnp.where(a <= HUBER_DELTA, 0.5 * res * res, HUBER_DELTA * (a - 0.5 * HUBER_DELTA))
-        return jnp.sum(huber) + 0.5 * jnp.sum(self._prior(theta, obs) ** 2)
+        return (jnp.sum(huber) + 0.5 * jnp.sum(self._prior(theta, obs) ** 2)
+                + 0.5 * jnp.sum(self._knot(grid, rate, obs) ** 2))
 
     def _levenberg_marquardt(self, theta0, aero, cams, obs):
         # Gauss-Newton on the IRLS-weighted residuals with Levenberg-Marquardt damping. Each
@@ -225,12 +242,14 @@ class TrackFitter(eqx.Module):
         # after it changes the cost by less than a part in 10^7).
         def evaluate(th):
             res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
-            stacked = jnp.concatenate([res.ravel(), self._prior(th, obs)])
+            stacked = jnp.concatenate([res.ravel(), self._knot(grid, rate, obs),
+                                       self._prior(th, obs)])
             return (stacked, grid), (stacked, res, grid, rate)
 
         def primal(th):
-            res, _, _ = self._residuals_and_grid(th, aero, cams, obs)
-            return jnp.concatenate([res.ravel(), self._prior(th, obs)])
+            res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
+            return jnp.concatenate([res.ravel(), self._knot(grid, rate, obs),
+                                    self._prior(th, obs)])
 
         def robust_cost(r):
             a = jnp.abs(r)
@@ -264,8 +283,8 @@ class TrackFitter(eqx.Module):
 
         m = obs.mask.shape[0]
         n_grid = self.num_steps + 1
-        blank = (theta0, jnp.zeros((3 * m + 9, 9), theta0.dtype),
-                 jnp.zeros((3 * m + 9,), theta0.dtype), jnp.zeros((m, 3), theta0.dtype),
+        blank = (theta0, jnp.zeros((3 * m + 12, 9), theta0.dtype),
+                 jnp.zeros((3 * m + 12,), theta0.dtype), jnp.zeros((m, 3), theta0.dtype),
                  jnp.zeros((n_grid, 9), theta0.dtype), jnp.zeros((n_grid, 9), theta0.dtype),
                  jnp.zeros((n_grid, 9, 9), theta0.dtype))
         init = (theta0, jnp.asarray(1e-3, theta0.dtype), jnp.asarray(0),
@@ -298,7 +317,8 @@ class TrackFitter(eqx.Module):
 
             def outputs(th):
                 res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
-                return (res, grid, self._prior(th, obs)), (res, grid, rate)
+                extra = jnp.concatenate([self._knot(grid, rate, obs), self._prior(th, obs)])
+                return (res, grid, extra), (res, grid, rate)
 
             (j_res, j_grid, j_prior), (res, grid, rate) = jax.jacfwd(
                 outputs, has_aux=True)(theta)
@@ -352,8 +372,12 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 
 
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
-                     size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS) -> Observations:
-    """Observations padded (or cut, keeping the latest) to ``size``."""
+                     size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS,
+                     knot=None) -> Observations:
+    """Observations padded (or cut, keeping the latest) to ``size``.
+
+    ``knot``: ``(t_s, position_m, covariance_m2)`` of the contact that began the segment
+    (times from the reference time, as ``t_s``), or None."""
     n = len(t_s)
     if n > size:
         sl = slice(n - size, n)
@@ -368,7 +392,13 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
 
     mask = np.concatenate([np.ones(n, bool), np.zeros(pad, bool)])
     put = jax.device_put
+    if knot is None:
+        knot_t, knot_p, whiten = 0.0, np.zeros(3), np.zeros((3, 3))
+    else:
+        knot_t, knot_p, cov = float(knot[0]), np.asarray(knot[1], float), np.asarray(knot[2])
+        whiten = np.linalg.inv(np.linalg.cholesky(cov + 1e-12 * np.eye(3)))
     return Observations(put(p(camera, 0)), put(p(t_s, 0.0)), put(p(uv_px, 0.0, (2,))),
                         put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
                         put(p(sigma_radius_px, math.inf)), put(mask),
-                        put(np.asarray(spin_prior_radps, float)))
+                        put(np.asarray(spin_prior_radps, float)), put(np.asarray(knot_t)),
+                        put(knot_p), put(whiten))

@@ -23,11 +23,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._calibration import Calibration
-from ._crossing import LONE_GROUND_RMS_PX, SegmentFit, SegmentFitter
+from ._crossing import LONE_GROUND_RMS_PX, SegmentFit, SegmentFitter, contact_knot
 from ._decision import Decision, Verdict, best_fit, decision_from_fit, verdict
 from ._detect import BallDetector
 from ._goal import GoalFrame
-from ._track import Track, Tracker
+from ._track import Track, Tracker, kinematic_fit
 from ._video import Frame
 
 # A segment is worth a physics fit when its raw points come this close to the goal box, m.
@@ -36,6 +36,9 @@ NEAR_BOX_M = 0.6
 RELEVANT_M = 2.5
 # Where along its ray a lone camera's point may be, relative to where its size puts it.
 LONE_DEPTH_SCALES = (0.6, 0.75, 0.9, 1.1, 1.3, 1.6)
+# Where along its ray a lone camera's point could be at all (a blob merged with something,
+# or cut by it, has a size far from the ball's): what "never near the goal" is judged on.
+LONE_RAY_SCALES = tuple(np.linspace(0.3, 3.0, 28))
 
 
 @dataclass
@@ -46,9 +49,17 @@ class _TrackState:
     relevant: bool = False
     deepest_raw: tuple[float, float, float, float] | None = None  # depth, sigma, t, frame
     deepest_point: np.ndarray | None = None
+    # The deepest any of its rays could have put it (a lone camera), m.
+    deepest_ray_m: float = -math.inf
     last_fit_instant: int = -10**9
     # The ball was seen outside the goal box (so a goal has its crossing observed).
     seen_outside: bool = False
+
+
+def track_velocity(observations, radius_m: float) -> np.ndarray:
+    """A segment's velocity at its first observation (a local kinematic fit), m/s."""
+    k = kinematic_fit([o.point for o in observations], radius_m, t_ref=observations[0].t_s)
+    return k.velocity_mps
 
 
 class Judge:
@@ -212,6 +223,13 @@ class Judge:
         depth = max(depth, self._nearest_m([obs]))
         if depth > -RELEVANT_M:
             state.relevant = True
+        if len(self.cameras) == 1:
+            c = self.cameras[0].centre_m
+            rays = c + np.asarray(LONE_RAY_SCALES)[:, None] * (p - c)
+            state.deepest_ray_m = max(state.deepest_ray_m,
+                                      float(np.max(self.goal.box_depth_m(rays))))
+        else:
+            state.deepest_ray_m = max(state.deepest_ray_m, depth)
         if state.deepest_raw is None or depth > state.deepest_raw[0]:
             sigma = math.sqrt(max(float(obs.point.covariance[1, 1]), 0.0))
             state.deepest_raw = (depth, sigma, obs.t_s, obs.frame)
@@ -233,13 +251,26 @@ class Judge:
         rolled = (before is not None and before.rolling
                   and before.rms_px <= LONE_GROUND_RMS_PX)
         fit = self.fitter.fit(track, segment, closed=closed,
-                              after_flight=segment > 0 and not rolled)
+                              after_flight=segment > 0 and not rolled,
+                              knot=self._knot(track, segment, before))
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
         if fit is not None:
             self.states[track.id].fits[segment] = fit
         self.states[track.id].last_fit_instant = self.instants
         return fit
+
+    def _knot(self, track: Track, segment: int, before: SegmentFit | None):
+        # Where the contact that began this segment happened, by the previous segment's fit
+        # (position is continuous through a contact): only right after that segment.
+        if before is None or segment <= 0:
+            return None
+        obs = track.segment_points(segment)
+        prev = track.segment_points(segment - 1)
+        if len(obs) < 2 or not prev or abs(prev[-1].t_s - before.observed_s[1]) > 1e-9:
+            return None
+        v_next = track_velocity(obs[:6], self.goal.ball_radius_m)
+        return contact_knot(before, obs[0].t_s, v_next, self.goal)
 
     @property
     def _cameras_disagree(self) -> bool:
@@ -255,7 +286,8 @@ class Judge:
             # First seen inside the goal: its crossing was not seen; the play's end says
             # uncertain (never a goal on a ball that may have come in any way).
             return []
-        decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s)
+        decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s,
+                                     earlier=list(state.fits.values()))
         state.goal = decision
         return [decision]
 
@@ -385,12 +417,18 @@ class Judge:
             if v is Verdict.NO_GOAL and open_play:
                 v = Verdict.UNCERTAIN
                 reason = "the stream ended with the ball still on its way to the goal"
+            elif (v is Verdict.NO_GOAL and len(self.cameras) == 1
+                  and state.deepest_ray_m > -0.15):
+                v = Verdict.UNCERTAIN
+                reason = "one camera's rays to the ball pass through the goal: its depth is unknown"
             decision = Decision(v, t_deep, frame_no, t_now, p[0], p[2], depth, sigma,
                                 track.id, reason, {"model": "raw"})
         else:
             v = verdict(fit.margin_m, fit.margin_sigma_m, final=True)
             reason = ""
             depth, sigma, _, _ = state.deepest_raw
+            # (A lone camera's points, anywhere along their rays.)
+            depth = max(depth, state.deepest_ray_m)
             if v is Verdict.UNCERTAIN and depth + 4.0 * sigma < -0.15:
                 # No fit holds up, but the ball was never seen near the goal box.
                 v, reason = Verdict.NO_GOAL, "no fit of its path near the line holds; it was "\
@@ -408,7 +446,8 @@ class Judge:
             elif v is Verdict.NO_GOAL and open_play:
                 v = Verdict.UNCERTAIN
                 reason = "the stream ended with the ball still on its way to the goal"
-            decision = decision_from_fit(fit, v, frame_no, t_now, reason)
+            decision = decision_from_fit(fit, v, frame_no, t_now, reason,
+                                         earlier=list(state.fits.values()))
             if v is Verdict.GOAL:
                 state.goal = decision
         state.final = decision
