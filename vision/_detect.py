@@ -437,7 +437,8 @@ class BallDetector:
         # is too wide: threshold again relative to the blob's own strength.
         vals = sc_box[region > 0]
         q = int(0.9 * (len(vals) - 1))
-        peak = float(np.partition(vals, q)[q])
+        # The q-th smallest score from its histogram (uint8 scores: cheaper than a partition).
+        peak = float(np.searchsorted(np.cumsum(np.bincount(vals, minlength=256)), q + 1))
         t2 = max(64.0, ADAPTIVE * peak)
         strong = cv2.threshold(sc_box, t2, 1, cv2.THRESH_BINARY)[1]
         strong &= cv2.dilate(region, _KERNEL5)

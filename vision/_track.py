@@ -145,8 +145,16 @@ def on_the_ground(pos: np.ndarray, cov: np.ndarray, radius_m: float) -> bool:
     dz = pos[:, 2] - radius_m
     sz = np.sqrt(np.maximum(cov[:, 2, 2], 1e-8))
     close = np.abs(dz) < np.maximum(3.0 * sz, 0.03)
-    return bool(abs(float(np.median(dz))) < max(float(np.median(sz)), 0.015) * 1.5
+    return bool(abs(_median(dz)) < max(_median(sz), 0.015) * 1.5
                 and close.mean() >= 0.8 and float(np.max(dz)) < 0.25)
+
+
+def _median(values: np.ndarray) -> float:
+    # np.median's own overhead is 100 us a call here, on a handful of values, many times an
+    # instant: a sort is microseconds.
+    v = np.sort(values)
+    n = len(v)
+    return 0.5 * float(v[(n - 1) // 2] + v[n // 2])
 
 
 def best_split(points: list[Point3], radius_m: float, min_side: int = 4) \
