@@ -143,18 +143,34 @@ def section_throughput(args, report):
     print(f"step chosen: {integrator.step_s * 1e3:g} ms (pilot estimate "
           f"{cold.pilot_error_m * 1e3:.3f} mm); first run {cold_s:.2f} s with the step "
           "choice and compilation")
-    walls, cpus = [], []
+    # The defaults (outcomes of the whole flight: a second pass integrates the kicks that may
+    # meet something before they are decided) and the contact-free flight alone (--flight
+    # contact-free: one pass, what the scipy peer below computes), interleaved.
+    kw = dict(integrator=integrator)
+    _sweep.sweep(sampler, min(args.samples, 65536), kick, scenario, model, whole_flight=False,
+                 **kw)
+    walls, cpus, free_walls, free_cpus = [], [], [], []
     for _ in range(args.repeat):  # the defaults' step, without choosing it again
-        c = time.process_time()
-        r = _sweep.sweep(sampler, args.samples, kick, scenario, model, integrator=integrator)
-        cpus.append(time.process_time() - c)
-        walls.append(r.wall_time_s)
+        for whole, w, cp in ((True, walls, cpus), (False, free_walls, free_cpus)):
+            c = time.process_time()
+            r = _sweep.sweep(sampler, args.samples, kick, scenario, model, whole_flight=whole,
+                             **kw)
+            cp.append(time.process_time() - c)
+            w.append(r.wall_time_s)
+    share = float(np.mean(cold.outputs["whole_flight"]))
+    free_wall, free_cpu = statistics.median(free_walls), statistics.median(free_cpus)
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     rate, rate_cpu = args.samples / wall, args.samples / cpu
-    print(f"kickopt sweep: {wall:.3f} s median of {args.repeat} -> {rate:,.0f} kicks/s "
-          f"(runs {', '.join(f'{w:.2f}' for w in walls)} s); {cpu:.2f} s of CPU (both cores) "
-          f"-> {rate_cpu:,.0f} kicks per CPU-second")
-
+    free_rate, free_rate_cpu = args.samples / free_wall, args.samples / free_cpu
+    print(f"kickopt sweep (defaults: whole-flight outcomes, {share * 100:.1f} % of the kicks "
+          f"integrated whole in the second pass): {wall:.3f} s median of {args.repeat} -> "
+          f"{rate:,.0f} kicks/s (runs {', '.join(f'{w:.2f}' for w in walls)} s); {cpu:.2f} s "
+          f"of CPU (both cores) -> {rate_cpu:,.0f} kicks per CPU-second")
+    print(f"kickopt sweep --flight contact-free (one pass): {free_wall:.3f} s median -> "
+          f"{free_rate:,.0f} kicks/s (runs {', '.join(f'{w:.2f}' for w in free_walls)} s); "
+          f"{free_cpu:.2f} s of CPU -> {free_rate_cpu:,.0f} kicks per CPU-second")
+    print(f"cost of whole-flight outcomes: x{wall / free_wall:.2f} wall, x{cpu / free_cpu:.2f} "
+          "CPU")
     # Accuracy on a subsample against DOP853 at 1e-11 (an independent integrator, the
     # kickopt vector field itself as its right-hand side).
     rows = np.random.default_rng(1).choice(args.samples, args.check, replace=False)
@@ -162,7 +178,8 @@ def section_throughput(args, report):
     field = jax.jit(lambda y: model.vector_field(0.0, y))
     reference = scipy_crossings(lambda t, y: np.asarray(field(y)), y0s,
                                 float(scenario.ball_radius_m), "DOP853", 1e-11, 1e-11)
-    errors, compared, flips = crossing_errors(cold, reference, rows)
+    # (The crossings of the contact-free flight: the defaults' too, where it decided.)
+    errors, compared, flips = crossing_errors(r, reference, rows)
     print(f"crossing error vs DOP853 (rtol 1e-11) on {compared} of {args.check} kicks: max "
           f"{errors.max() * 1e3:.4f} mm, median {np.median(errors) * 1e3:.4f} mm; "
           f"{flips} kicks cross in one and not the other")
@@ -187,15 +204,17 @@ def section_throughput(args, report):
           f"events; RHS equals kickopt's to {gap:.1e}): {args.peer_kicks} kicks in "
           f"{peer_s:.2f} s of CPU ({peer_wall:.2f} s wall) -> {peer_rate:,.0f} kicks per "
           f"CPU-second on one core; max error vs DOP853 {peer_err.max() * 1e3:.4f} mm")
-    ratio_wall = rate / (args.peer_kicks / peer_wall)
-    ratio_cpu = rate_cpu / peer_rate
-    print(f"ratio, wall clock (kickopt on {CORES} cores, the loop on one, same load): "
-          f"{ratio_wall:,.0f}x")
-    print(f"ratio per CPU-second (load-independent): {ratio_cpu:,.0f}x per core -> "
-          f"{ratio_cpu * CORES:,.0f}x for kickopt's {CORES} cores against the loop's one")
+    peer_wall_rate = args.peer_kicks / peer_wall
+    ratio_wall, ratio_cpu = rate / peer_wall_rate, rate_cpu / peer_rate
+    free_ratio_wall, free_ratio_cpu = free_rate / peer_wall_rate, free_rate_cpu / peer_rate
+    for what, rw, rc in (("defaults (whole-flight outcomes)", ratio_wall, ratio_cpu),
+                         ("--flight contact-free", free_ratio_wall, free_ratio_cpu)):
+        print(f"ratio, {what}: wall clock (kickopt on {CORES} cores, the loop on one, same "
+              f"load) {rw:,.0f}x; per CPU-second (load-independent) {rc:,.0f}x per core -> "
+              f"{rc * CORES:,.0f}x for kickopt's {CORES} cores against the loop's one")
     # RK4 steps per trajectory: a flight takes the steps to its deciding step (crossing the
     # goal plane or landing), then about one more to locate the event on that step.
-    taken = np.minimum(np.floor(cold.outputs["flight_time_s"] / integrator.step_s) + 1,
+    taken = np.minimum(np.floor(r.outputs["flight_time_s"] / integrator.step_s) + 1,
                        integrator.num_steps)
     steps = float(np.mean(taken)) + 1.5
     print(f"{steps:.1f} RK4 steps per trajectory (to the deciding step, and its location)")
@@ -204,7 +223,11 @@ def section_throughput(args, report):
                             "max_error_m": float(errors.max()), "peer_kicks_per_s": peer_rate,
                             "peer_max_error_m": float(peer_err.max()),
                             "ratio_wall": ratio_wall, "ratio_cpu_per_core": ratio_cpu,
-                            "first_run_s": cold_s}
+                            "first_run_s": cold_s, "whole_flight_share": share,
+                            "contact_free_kicks_per_s": free_rate,
+                            "contact_free_kicks_per_cpu_s": free_rate_cpu,
+                            "contact_free_ratio_wall": free_ratio_wall,
+                            "contact_free_ratio_cpu_per_core": free_ratio_cpu}
     return integrator
 
 
@@ -221,7 +244,8 @@ def section_arithmetic(args, report, integrator):
     steps = report.get("throughput", {}).get("steps_per_trajectory", integrator.num_steps)
     per_step = 4 * per_field + 9 * 4 * 2  # four stages and the RK4 combination
     per_trajectory = steps * per_step
-    rate = report.get("throughput", {}).get("kicks_per_cpu_s")
+    # The contact-free pass: its steps are the ones counted (the whole flights' events are not).
+    rate = report.get("throughput", {}).get("contact_free_kicks_per_cpu_s")
     # Per core: the rate per CPU-second against one core's peak (load-independent).
     peak = VECTOR_LANES_F64 * FMA_FLOPS * FMA_UNITS * clock_hz()
     print(f"vector field: {flops:.0f} flops + {transcendental:.0f} transcendentals (XLA's count)"

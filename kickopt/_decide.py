@@ -1,15 +1,14 @@
 """Law 10 at the goal plane for many flights at once, as a sweep records it.
 
-The judgement is :func:`kickopt._flight.flight_from_solution`'s for a contact-free flight
-(``whole_flight=False``, what batched evaluations use: a goal where the path through the line
-clears the frame; the
-same functions of :mod:`kickopt._outcome`, in the same order), on a block of flights side by
-side. Its costly
-part is the woodwork check, a golden-section search along the path through the goal line
-per post and bar (:func:`kickopt._outcome.woodwork_distances`): it runs only on the flights
-that pass within reach of the frame, gathered together, since the distance to a post or the
-bar changes along the path no faster than the path moves (a lower bound that decides the
-rest exactly).
+A sweep's outcomes are the whole flight's (:func:`kickopt.simulate`: bounces, the posts and
+bar, the nets, the wall, the touch lines). Most flights meet none of them before they are
+decided: they cross the goal plane in the air, clear of the frame, the ground and the wall,
+and their contact-free flight (integrated side by side in :mod:`kickopt._lanes`) decides them
+exactly. :func:`decide` judges those and marks the rest, the flights that land before the
+line or pass within reach of the frame, the wall or a touch line, for the whole flight
+(:func:`kickopt._sweep.sweep` integrates them again, in a second batched pass). The reach is
+a bound: the path through the line's slab moves no faster than ``|v| T + |a| T²/2``, and the
+distance to a convex solid, the ground or a line no faster than the path does.
 """
 
 from __future__ import annotations
@@ -18,12 +17,18 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from ._frame import piece_distances
-from ._outcome import Outcome, opening_margin, wall_clearance, woodwork_distance
+from ._frame import inside_goal, piece_distances
+from ._outcome import (
+    Outcome,
+    centre_past_line,
+    opening_margin,
+    wall_clearance,
+    woodwork_distance,
+)
 from ._scenario import Scenario
 
-# The share of a block's flights whose woodwork is searched among those gathered; a block
-# with more near the frame searches all of its flights.
+# The share of a block's flights whose woodwork is searched among those gathered (the
+# contact-free judgement); a block with more near the frame searches all of its flights.
 NEAR_SHARE = 8
 
 
@@ -76,18 +81,84 @@ def touches_frame(position_m, velocity_mps, accel_mps2, scenario: Scenario,
     return jax.lax.cond(jnp.sum(searched) > room, everywhere, gathered)
 
 
-def decide(sol, scenario: Scenario) -> dict[str, Float[Array, " L"]]:
+def clear_of_contacts(position_m, velocity_mps, accel_mps2, t_s, wall_gap_m, wall_state,
+                      scenario: Scenario, t_max_s):
+    """Whether each flight that crossed the goal plane before any contact also meets
+    nothing on its way wholly over the line (False where it may: the whole flight decides).
+
+    On the path ``p + v τ + a τ²/2`` through the line's slab the ball stays clear of the
+    posts and bar (:func:`may_touch_frame`); from the plane to ``y = r``, where the whole
+    flight is decided, of the ground, the touch lines and the end of the flight; it passes
+    the wall (where there is one) a radius and 1 cm clear; and the goal or no goal at the
+    plane is the whole flight's at ``y = r`` (inside the goal between the side netting and
+    under the roof, :func:`kickopt._frame.inside_goal`), away from where that changes.
+
+    Arguments:
+        position_m, velocity_mps, accel_mps2: at the goal-plane crossing, ``(L, 3)``.
+        t_s: the crossing's time, ``(L,)``.
+        wall_gap_m, wall_state: :func:`~kickopt._outcome.wall_clearance` and the state
+            where the wall's plane was crossed (``+inf`` and anything without a wall).
+        scenario: the scenario.
+        t_max_s: the end of the flight, s.
+
+    Returns:
+        ``(clear, inside)``: ``(L,)`` booleans; ``inside``: in the goal at ``y = r``.
+    """
+    r = scenario.ball_radius_m
+    frame = scenario.frame
+    spare = 1e-3
+    # From the plane to y = r, where the whole flight is decided (a goal, or out of play:
+    # later contacts do not change it), each coordinate moves at most |v_i| τ + |a_i| τ²/2.
+    past_s = r / jnp.abs(velocity_mps[:, 1])
+    move = jnp.abs(velocity_mps) * past_s[:, None] + 0.5 * jnp.abs(accel_mps2) * (
+        past_s * past_s)[:, None]
+    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
+    mouth = (jnp.abs(position_m[:, 0]) < half) & (position_m[:, 2] < height)
+    line = jax.vmap(lambda p, v, a: centre_past_line(p, v, r, a))(position_m, velocity_mps,
+                                                                  accel_mps2)
+    inside = jax.vmap(lambda p: inside_goal(p, frame))(line)
+    touch_x = 0.5 * scenario.pitch_width_m + r
+    clear = (~may_touch_frame(position_m, velocity_mps, accel_mps2, scenario)
+             & (position_m[:, 2] - move[:, 2] > r + spare)
+             & (jnp.abs(position_m[:, 0]) + move[:, 0] < touch_x - spare)
+             & (t_s + past_s < t_max_s)
+             & (mouth == inside)
+             # Away from the side netting and the roof at y = r, where the label changes.
+             & (jnp.abs(jnp.abs(line[:, 0]) - frame.side_net_x_m) > move[:, 0] + spare)
+             & (jnp.abs(line[:, 2] - frame.roof_z_m) > move[:, 2] + spare))
+    if scenario.wall is not None:
+        # The straight path's least distance to the wall's rectangle is at least the
+        # in-plane distance D times |v_n| / |v| (D at the plane crossing).
+        v = wall_state[:, 3:6]
+        n = scenario.wall.normal
+        v_n = jnp.abs(v[:, 0] * n[0] + v[:, 1] * n[1])
+        least = (wall_gap_m + r) * v_n / jnp.linalg.norm(v, axis=-1)
+        clear = clear & (jnp.isinf(wall_gap_m) | (least > r + 0.01))
+    return clear & jnp.isfinite(past_s), inside
+
+
+def decide(sol, scenario: Scenario, t_max_s=None, whole_flight: bool = True
+           ) -> dict[str, Float[Array, " L"]]:
     """A sweep's outputs for a block of flights (:data:`kickopt._sweep.OUTPUTS`).
 
     Arguments:
         sol: the flights' :class:`~kickopt._lanes.LaneSolution` (the goal plane first, then
             a wall's plane where the scenario has a wall).
         scenario: the scenario.
+        t_max_s: the end of the flight, s (default: never reached).
+        whole_flight: judge as the whole flight does (static); False: the contact-free
+            flight's outcome (:func:`kickopt._outcome.classify`: a goal only as a clean
+            entry, the woodwork searched where it can matter), ``whole_flight`` 0.
 
     Returns:
         ``{"outcome", "margin_m", "crossing_x_m", "crossing_z_m", "flight_time_s",
-        "wall_clearance_m"}``, each ``(L,)``: the numbers
-        :func:`~kickopt._flight.flight_from_solution` gives (with the model's bent path).
+        "wall_clearance_m", "whole_flight"}``, each ``(L,)``: the numbers
+        :func:`~kickopt._flight.flight_from_solution` gives for the contact-free flight
+        (with the model's bent path). With ``whole_flight``, ``outcome`` is the whole
+        flight's wherever the output ``whole_flight`` is 0 (:func:`clear_of_contacts`:
+        the contact-free flight decides it exactly); where it is 1 the flight may meet the
+        ground, the frame, the wall or a touch line before it is decided, and its numbers
+        are to be replaced by the whole flight's.
     """
     r = scenario.ball_radius_m
     crossed = sol.plane_crossed[:, 0]
@@ -100,23 +171,31 @@ def decide(sol, scenario: Scenario) -> dict[str, Float[Array, " L"]]:
         gap = jax.vmap(lambda p: wall_clearance(p, scenario.wall, r))(wall_state[:, :3])
         gap = jnp.where(wall_hit, gap, jnp.inf)
     else:
+        wall_state = state
         gap = jnp.full(crossed.shape, jnp.inf, state.dtype)
     margin = jnp.where(crossed,
                        jax.vmap(lambda x, z: opening_margin(x, z, scenario))(position[:, 0],
                                                                              position[:, 2]),
                        sol.end_state[:, 1])
-    # kickopt._outcome.classify, with the woodwork searched where it can matter.
-    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
-    mouth = (jnp.abs(position[:, 0]) < half) & (position[:, 2] < height)
-    blocked = gap < 0.0
-    near = crossed & ~blocked & mouth & may_touch_frame(position, velocity, accel, scenario)
-    touches = touches_frame(position, velocity, accel, scenario, near)
-    outside_posts = jnp.abs(position[:, 0]) > half
-    outcome = jnp.select(
-        [blocked, ~crossed, touches & mouth, mouth, outside_posts],
-        [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
-        Outcome.OVER)
-    nan = jnp.asarray(jnp.nan, state.dtype)
+    if not whole_flight:
+        outcome = _contact_free_outcome(crossed, position, velocity, accel, gap, scenario)
+        clear = jnp.ones_like(crossed)
+        return _outputs(outcome, margin, crossed, position, sol, gap, clear)
+    t_max = jnp.asarray(jnp.inf if t_max_s is None else t_max_s, state.dtype)
+    clear, inside = clear_of_contacts(position, velocity, accel, sol.plane_t_s[:, 0], gap,
+                                      wall_state, scenario, t_max)
+    clear = crossed & clear
+    # The whole flight's label where the contact-free flight decides it: in the goal, or
+    # out beside it (the side netting's x) or over it (kickopt._outcome.classify_flight).
+    beside = jnp.abs(centre_x_past_line(position, velocity, accel, r)) >= (
+        scenario.frame.side_net_x_m)
+    outcome = jnp.select([~clear, inside, beside],
+                         [Outcome.SHORT, Outcome.GOAL, Outcome.WIDE], Outcome.OVER)
+    return _outputs(outcome, margin, crossed, position, sol, gap, clear)
+
+
+def _outputs(outcome, margin, crossed, position, sol, gap, clear):
+    nan = jnp.asarray(jnp.nan, position.dtype)
     return {
         "outcome": outcome.astype(jnp.int8),
         "margin_m": margin,
@@ -124,4 +203,25 @@ def decide(sol, scenario: Scenario) -> dict[str, Float[Array, " L"]]:
         "crossing_z_m": jnp.where(crossed, position[:, 2], nan),
         "flight_time_s": jnp.where(crossed, sol.plane_t_s[:, 0], sol.end_t_s),
         "wall_clearance_m": gap,
+        "whole_flight": (~clear).astype(jnp.int8),
     }
+
+
+def _contact_free_outcome(crossed, position, velocity, accel, gap, scenario: Scenario):
+    # kickopt._outcome.classify, with the woodwork searched where it can matter.
+    half, height = 0.5 * scenario.goal_width_m, scenario.goal_height_m
+    mouth = (jnp.abs(position[:, 0]) < half) & (position[:, 2] < height)
+    blocked = gap < 0.0
+    near = crossed & ~blocked & mouth & may_touch_frame(position, velocity, accel, scenario)
+    touches = touches_frame(position, velocity, accel, scenario, near)
+    outside_posts = jnp.abs(position[:, 0]) > half
+    return jnp.select(
+        [blocked, ~crossed, touches & mouth, mouth, outside_posts],
+        [Outcome.BLOCKED, Outcome.SHORT, Outcome.WOODWORK, Outcome.GOAL, Outcome.WIDE],
+        Outcome.OVER)
+
+
+def centre_x_past_line(position_m, velocity_mps, accel_mps2, radius_m):
+    """x of the ball centre where it reaches ``y = r``, ``(L,)``."""
+    return jax.vmap(lambda p, v, a: centre_past_line(p, v, radius_m, a))(
+        position_m, velocity_mps, accel_mps2)[:, 0]

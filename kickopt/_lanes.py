@@ -119,9 +119,9 @@ class Decisions(NamedTuple):
 
 
 def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes: int,
-                    lane_data) -> Decisions:
+                    lane_data, touch_x_m=None) -> Decisions:
     """Integrate ``N`` flights, ``lanes`` at a time, each until it crosses the goal plane
-    (the first plane) or lands, or reaches ``t_max``.
+    (the first plane) or lands, or leaves the pitch sideways, or reaches ``t_max``.
 
     The flights form a queue: a lane whose flight is decided takes the next flight waiting
     (in batches, once an eighth of the lanes is free), so every lane keeps working until
@@ -137,6 +137,9 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
         integrator: the RK4: its step and ``t_max``.
         lanes: flights integrated side by side (at most ``N``).
         lane_data: the per-flight data, a pytree of ``(N, ...)`` arrays.
+        touch_x_m: a flight also stops (``stopped``, neither crossed nor landed: the whole
+            flight decides it) at the end of a step with its centre beyond ``|x| =
+            touch_x_m``; None: no such stop.
 
     Returns:
         The :class:`Decisions`.
@@ -153,6 +156,7 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
     advance = _step_function(h, unroll=True)
     n = integrator.num_steps
     refill_at = max(1, lanes // 8)
+    touch_x = None if touch_x_m is None else jnp.asarray(touch_x_m, dtype)
 
     def take(tree, index):
         return jax.tree.map(lambda a: a[index], tree)
@@ -167,6 +171,8 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
         t = step.astype(dtype) * h
         crosses = (_affine(planes[0], y) <= 0.0) & (_affine(planes[0], y1) > 0.0)
         lands = (ground_z - y[2] <= 0.0) & (ground_z - y1[2] > 0.0)
+        if touch_x_m is not None:
+            lands = lands | (jnp.abs(y1[0]) > touch_x)
         stop = ~done & (crosses | lands)
         expire = ~done & ~stop & (step + 1 >= n)
         if num_planes == 2:

@@ -116,8 +116,10 @@ def penalty_window(
             if progress is not None:
                 progress(k * total + done, len(models) * total)
 
+        # The band is a question about the flight's height at the line, before any contact.
         result = sweep(sampler, sampler.size, kick, scenario, model, tolerance_m=tolerance_m,
-                       integrator=integrator, devices=devices, progress=report)
+                       integrator=integrator, devices=devices, progress=report,
+                       whole_flight=False)
         z = result.outputs["crossing_z_m"].reshape(sampler.shape)
         rows = []
         for i, speed in enumerate(speeds):

@@ -38,14 +38,14 @@ from jaxtyping import Array, Float, Int
 
 from . import _programs
 from ._decide import decide
-from ._flight import default_model
+from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, Events
 from ._kick import Kick
 from ._lanes import decided_solution, integrate_queue, launch_lanes
 from ._models import AbstractModel
 from ._outcome import Outcome
 from ._parameters import PARAMETERS, apply, check_names
-from ._scenario import Scenario
+from ._scenario import Scenario, program_key
 
 # Lanes evaluated together on a device: 128 float64 lanes of every intermediate fit in L1/L2
 # (benchmarks/README.md, "Sweeps"). Fixed, whatever the devices and chunks, so that every
@@ -56,6 +56,13 @@ BLOCK = 128
 LANES = 512
 # The most flights judged together (kickopt._decide).
 JUDGE_BLOCK = 4096
+# Whole flights (the second pass) integrated side by side, and per device per call of
+# their program: few enough that the padding of a chunk's last call costs little.
+WHOLE_BLOCK = 64
+WHOLE_PER_DEVICE = 256
+# A contact-free flight whose centre passes this close to a touch line (at a step's end) is
+# handed to the whole flight: its path between two steps bulges no further, m.
+TOUCH_SPARE_M = 0.25
 # Kicks per call of the compiled program (all devices together).
 DEFAULT_CHUNK = 65536
 # program costs.
@@ -72,11 +79,14 @@ DTYPES = ("float64", "float32")
 
 OUTCOME_LABELS = tuple(o.label for o in Outcome)
 OUTPUTS = ("outcome", "margin_m", "crossing_x_m", "crossing_z_m", "flight_time_s",
-           "wall_clearance_m")
-"""What a sweep records per kick: the :class:`~kickopt.Outcome` code, the signed margin (m),
+           "wall_clearance_m", "whole_flight")
+"""What a sweep records per kick, all of it the whole flight's (:func:`kickopt.simulate`,
+bounces and the frame included): the :class:`~kickopt.Outcome` code, the signed margin (m),
 the goal-plane crossing point x and z (NaN where the ball never reaches the line, m), the
-time to the goal line (to the end of the flight where it never reaches it, s) and the gap to
-the wall (+inf without one, m)."""
+time to the goal line (to the end of the flight where it never reaches it, s), the gap to
+the wall (+inf without one, m), and which flight decided it (``whole_flight``: 1 where the
+ball may meet the ground, the frame, the wall or a touch line before it is decided and the
+whole flight was integrated; 0 where the contact-free flight decides it exactly)."""
 
 
 class GridSampler(eqx.Module):
@@ -171,6 +181,8 @@ class SweepResult(NamedTuple):
             the time after it (the whole sweep's rate when it is one chunk).
         devices, processes: how many devices and processes shared the work.
         dtype: ``float64`` or ``float32``.
+        whole_flight: whether the outcomes are the whole flight's (else the contact-free
+            flight's).
     """
 
     outputs: dict[str, np.ndarray]
@@ -185,6 +197,7 @@ class SweepResult(NamedTuple):
     devices: int
     processes: int
     dtype: str
+    whole_flight: bool = True
 
 
 def cast(tree, dtype):
@@ -199,10 +212,11 @@ def cast(tree, dtype):
     return jax.tree.map(one, tree)
 
 
-def _evaluate(indices, sampler, kick, model, scenario, integrator):
+def _evaluate(indices, sampler, kick, model, scenario, integrator, whole_flight=True):
     """Outputs and parameter values of the sweep points ``indices`` (a multiple of BLOCK):
     their flights integrated :data:`LANES` at a time (:func:`kickopt._lanes.integrate_queue`),
-    then judged :data:`BLOCK` at a time."""
+    then judged :data:`BLOCK` at a time (``whole_flight``: as :func:`kickopt._decide.decide`,
+    static)."""
     dtype = kick.speed_mps.dtype
     values = jax.vmap(sampler)(indices)
     events = Events(planes=scenario.planes, ground_z_m=scenario.ball_radius_m)
@@ -212,16 +226,20 @@ def _evaluate(indices, sampler, kick, model, scenario, integrator):
 
     y0 = launch_lanes(lanes(values)[0], scenario.ball_position_m.astype(dtype),
                       values.shape[0])
+    # A flight beyond a touch line (with a step's drift to spare) is the whole flight's.
+    touch_x = (0.5 * scenario.pitch_width_m + scenario.ball_radius_m - TOUCH_SPARE_M
+               if whole_flight else None)
     decisions = integrate_queue(lambda v: lanes(v)[1].lanes_field(dtype), y0, events,
-                                integrator, LANES, values)
+                                integrator, LANES, values, touch_x)
+    t_max = integrator.num_steps * integrator.step_s
 
     def block(args):
         v, d = args
         _, m = lanes(v)
-        return decide(decided_solution(m.lanes_field(dtype), d, events, integrator), scenario)
+        return decide(decided_solution(m.lanes_field(dtype), d, events, integrator), scenario,
+                      t_max, whole_flight)
 
-    # Judged in blocks as large as divide the lanes (up to JUDGE_BLOCK): the woodwork is
-    # searched on the few flights of a block near the frame (kickopt._decide).
+    # Judged in blocks as large as divide the lanes (up to JUDGE_BLOCK).
     size = next(b for b in (JUDGE_BLOCK // 2**i for i in range(64))
                 if b <= BLOCK or values.shape[0] % b == 0)
     blocks = jax.tree.map(lambda a: a.reshape((-1, size) + a.shape[1:]), (values, decisions))
@@ -229,9 +247,10 @@ def _evaluate(indices, sampler, kick, model, scenario, integrator):
     return jax.tree.map(lambda a: a.reshape(-1), out), values
 
 
-def _chunk_unjitted(indices, sampler, kick, model, scenario, integrator, mesh):
+def _chunk_unjitted(indices, sampler, kick, model, scenario, integrator, mesh,
+                    whole_flight=True):
     def body(indices):
-        return _evaluate(indices, sampler, kick, model, scenario, integrator)
+        return _evaluate(indices, sampler, kick, model, scenario, integrator, whole_flight)
 
     # Each device evaluates its own lanes of the index array (sharded over the mesh with a
     # NamedSharding), with no communication inside the program. One device is a mesh of
@@ -244,12 +263,55 @@ def _chunk_unjitted(indices, sampler, kick, model, scenario, integrator, mesh):
 _chunk_jitted = eqx.filter_jit(_chunk_unjitted)
 
 
-def _chunk(indices, sampler, kick, model, scenario, integrator, mesh):
+def _chunk(indices, sampler, kick, model, scenario, integrator, mesh, whole_flight):
     # In the CLI, one process: an exported program on disk (a warm run does not trace it).
     if _programs.enabled() and jax.process_count() == 1:
         return _programs.call("sweep-chunk", _chunk_unjitted, indices, sampler, kick, model,
+                              scenario, integrator, mesh, whole_flight)
+    return _chunk_jitted(indices, sampler, kick, model, scenario, integrator, mesh,
+                         whole_flight)
+
+
+def _whole_evaluate(indices, sampler, kick, model, scenario, integrator):
+    """The sweep's outputs of the points ``indices`` (a multiple of :data:`WHOLE_BLOCK`)
+    from their whole flights, as :func:`kickopt.simulate` integrates and judges them."""
+    dtype = kick.speed_mps.dtype
+    values = jax.vmap(sampler)(indices)
+
+    def one(v):
+        k, m = apply(kick, model, sampler.names, v.astype(dtype))
+        f = simulate_unjitted(k, scenario, m, integrator, whole_flight=True)
+        return {
+            "outcome": f.outcome.astype(jnp.int8),
+            "margin_m": f.margin_m,
+            "crossing_x_m": f.crossing_position_m[0],
+            "crossing_z_m": f.crossing_position_m[2],
+            "flight_time_s": jnp.where(f.crossed, f.crossing_t_s, f.end_t_s),
+            "wall_clearance_m": f.wall_clearance_m,
+            "whole_flight": jnp.asarray(1, jnp.int8),
+        }
+
+    blocks = values.reshape((-1, WHOLE_BLOCK) + values.shape[1:])
+    out = jax.lax.map(jax.vmap(one), blocks)
+    return jax.tree.map(lambda a: a.reshape(-1), out)
+
+
+def _whole_unjitted(indices, sampler, kick, model, scenario, integrator, mesh):
+    def body(indices):
+        return _whole_evaluate(indices, sampler, kick, model, scenario, integrator)
+
+    return jax.shard_map(body, mesh=mesh, in_specs=PartitionSpec("d"),
+                         out_specs=PartitionSpec("d"), check_vma=False)(indices)
+
+
+_whole_jitted = eqx.filter_jit(_whole_unjitted)
+
+
+def _whole(indices, sampler, kick, model, scenario, integrator, mesh):
+    if _programs.enabled() and jax.process_count() == 1:
+        return _programs.call("sweep-whole", _whole_unjitted, indices, sampler, kick, model,
                               scenario, integrator, mesh)
-    return _chunk_jitted(indices, sampler, kick, model, scenario, integrator, mesh)
+    return _whole_jitted(indices, sampler, kick, model, scenario, integrator, mesh)
 
 
 def _placed(indices: np.ndarray, mesh: Mesh):
@@ -260,7 +322,8 @@ def _placed(indices: np.ndarray, mesh: Mesh):
 
 
 def _pilot_unjitted(indices, sampler, kick, model, scenario, integrator):
-    return _evaluate(indices, sampler, kick, model, scenario, integrator)[0]
+    # The crossings alone: the contact-free flight's.
+    return _evaluate(indices, sampler, kick, model, scenario, integrator, False)[0]
 
 
 _pilot = eqx.filter_jit(_pilot_unjitted)
@@ -402,6 +465,7 @@ def sweep(
     devices: Sequence | None = None,
     index_range: tuple[int, int] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    whole_flight: bool = True,
 ) -> SweepResult:
     """Evaluate a sweep: every point's outcome, margin, crossing and flight time.
 
@@ -419,6 +483,10 @@ def sweep(
             devices under ``jax.distributed``).
         index_range: ``(start, stop)``: evaluate only these points (a shard).
         progress: called as ``progress(done, total)`` after each chunk.
+        whole_flight: outcomes of the whole flight, contacts included (those that may meet
+            something before they are decided integrated again, whole, in a second pass);
+            False: of the contact-free flight (a goal only as a clean entry, what the
+            solver plans on; every output its own, one pass).
 
     Returns:
         The :class:`SweepResult` (on every process).
@@ -441,10 +509,12 @@ def sweep(
     per_device = max(1, min(chunk_size, stop - start) // len(devices))
     lanes = BLOCK * math.ceil(per_device / BLOCK)
     step = lanes * len(devices)
-    low = (cast(kick, dtype), cast(model, dtype), cast(scenario, dtype))
+    low = (cast(kick, dtype), cast(model, dtype), cast(program_key(scenario), dtype))
+    # The whole flights' calls: as many per device as keep the padding of the last small.
+    whole_step = min(step, WHOLE_PER_DEVICE * len(devices))
     n = stop - start
-    out = {k: np.empty(n, np.int8 if k == "outcome" else np.float64)
-           for k in OUTPUTS}
+    kinds = {"outcome": np.int8, "whole_flight": np.int8}
+    out = {k: np.empty(n, kinds.get(k, np.float64)) for k in OUTPUTS}
     values = np.empty((n, len(sampler.names)), np.float64)
 
     def lanes_of(rows):  # sweep indices, padded to whole chunks with the last one
@@ -455,7 +525,8 @@ def sweep(
         padded = lanes_of(rows)
         pending = None
         for i in range(0, padded.size, step):
-            result = _chunk(_placed(padded[i:i + step], mesh), sampler, *low, integ, mesh)
+            result = _chunk(_placed(padded[i:i + step], mesh), sampler, *low, integ, mesh,
+                            whole_flight)
             if pending is not None:  # copy the previous chunk back while this one runs
                 report(*pending)
             pending = (i, result)
@@ -465,12 +536,25 @@ def sweep(
 
     def store(i, result):
         res, vals = _fetch(result)
-        if not first_done:
-            first_done.append((time.perf_counter(), min(step, n)))
         end = min(i + step, n)
         for k in out:
             out[k][i:end] = res[k][:end - i]
         values[i:end] = vals[:end - i]
+        # The second pass: the flights the contact-free flight does not decide, whole.
+        (again,) = np.nonzero(out["whole_flight"][i:end])
+        again = again + i
+        if again.size:
+            rows = np.concatenate([again, np.repeat(again[-1:], (-again.size) % whole_step)])
+            pending = [(j, _whole(_placed(rows[j:j + whole_step] + start, mesh), sampler,
+                                  *low, integrator, mesh))
+                       for j in range(0, rows.size, whole_step)]
+            for j, result in pending:
+                res = _fetch(result)
+                take = again[j:j + whole_step]
+                for k in out:
+                    out[k][take] = res[k][:take.size]
+        if not first_done:
+            first_done.append((time.perf_counter(), min(step, n)))
         if progress is not None:
             progress(end, n)
 
@@ -480,7 +564,8 @@ def sweep(
     rate = ((n - n_first) / (ended - t_first) if n > n_first and ended > t_first
             else n / (ended - began))
     return SweepResult(out, values, start, stop, size, integrator, pilot_error,
-                       ended - began, rate, len(devices), jax.process_count(), dtype)
+                       ended - began, rate, len(devices), jax.process_count(), dtype,
+                       whole_flight)
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054):

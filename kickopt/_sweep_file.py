@@ -2,9 +2,11 @@
 
 A grid sweep's ``.npz`` holds one 1-D array per axis named after its parameter (user units),
 ``outcome`` (integer codes; ``outcome_labels[code]`` is the label), ``margin_m``,
-``crossing_x_m``, ``crossing_z_m``, ``flight_time_s`` and ``wall_clearance_m``, each shaped
-like the grid (axes in the order given), and ``meta``: a JSON string describing the sweep
-(scenario, model, base kick, integrator, tolerance, ``spec_digest``). A Monte Carlo sweep's
+``crossing_x_m``, ``crossing_z_m``, ``flight_time_s``, ``wall_clearance_m`` and
+``whole_flight`` (1 where the whole flight was integrated, 0 where the contact-free flight
+decided the point exactly: :data:`kickopt._sweep.OUTPUTS`), each shaped like the grid
+(axes in the order given), and ``meta``: a JSON string describing the sweep (scenario, model,
+base kick, integrator, tolerance, flight, ``spec_digest``). A Monte Carlo sweep's
 file holds one array per varied parameter with every sample's value and the outputs per
 sample. A shard (``kickopt sweep --shard I/N``) holds its flat slice ``index_start:
 index_stop`` of the outputs; :func:`merge` checks that the shards come from one sweep and
@@ -26,7 +28,7 @@ import numpy as np
 from ._sweep import OUTCOME_LABELS, OUTPUTS
 
 FORMAT = "kickopt-sweep"
-VERSION = 1
+VERSION = 2
 
 
 def spec_digest(meta: dict) -> str:

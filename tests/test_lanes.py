@@ -1,6 +1,6 @@
 """The sweep's lanes: the component-wise vector field against the model's own, the queue of
-flights and the goal-plane judgement against one-by-one simulation, and the frame bound
-against the woodwork search it skips."""
+flights and its outcomes against the whole flights one by one, and the frame bound against
+the woodwork search."""
 
 import equinox as eqx
 import jax
@@ -46,7 +46,7 @@ def test_free_kicks_through_the_queue_are_the_simulated_ones(monkeypatch):
     integrator = ko.RK4(step_s=0.04)
     n = 384
     monkeypatch.setattr(_sweep, "LANES", 32)
-    counted = eqx.debug.assert_max_traces(_sweep._evaluate, max_traces=1)
+    counted = eqx.debug.assert_max_traces(_sweep._evaluate, max_traces=2)
     monkeypatch.setattr(_sweep, "_evaluate", counted)
     result = sweep(sampler, n, kick, scenario, integrator=integrator, chunk_size=n)
     # New values of the same shapes run the same program.
@@ -55,20 +55,45 @@ def test_free_kicks_through_the_queue_are_the_simulated_ones(monkeypatch):
           integrator=integrator, chunk_size=n)
     assert eqx.debug.get_num_traces(counted) == 1
     v = result.values
-    # Sweeps map the contact-free flight (a goal only as a clean entry).
-    flights = ko.simulate_batch(ko.Kick.from_cli_units(*v.T), scenario, integrator=integrator,
-                                whole_flight=False)
-    outcome = np.asarray(flights.outcome)
-    assert {int(o) for o in outcome} >= {int(o) for o in ko.Outcome} - {int(ko.Outcome.BLOCKED)}
-    np.testing.assert_array_equal(result.outputs["outcome"], outcome)
-    for key, want in (("crossing_x_m", flights.crossing_position_m[:, 0]),
-                      ("crossing_z_m", flights.crossing_position_m[:, 2]),
-                      ("margin_m", flights.margin_m),
-                      ("wall_clearance_m", flights.wall_clearance_m),
-                      ("flight_time_s", jnp.where(flights.crossed, flights.crossing_t_s,
-                                                  flights.end_t_s))):
-        np.testing.assert_allclose(result.outputs[key], np.asarray(want), rtol=0, atol=1e-11,
-                                   err_msg=key)
+    kicks = ko.Kick.from_cli_units(*v.T)
+    # The outcomes are the whole flight's, every one of them.
+    whole = ko.simulate_batch(kicks, scenario, integrator=integrator)
+    np.testing.assert_array_equal(result.outputs["outcome"], np.asarray(whole.outcome))
+    # A sample with every outcome, bounce-ins among the goals, and many that the contact-free
+    # flight judges otherwise (the rule sweeps followed before: it fails this test).
+    clean = ko.simulate_batch(kicks, scenario, integrator=integrator, whole_flight=False)
+    got, free = np.asarray(whole.outcome), np.asarray(clean.outcome)
+    assert {int(o) for o in got} >= {int(o) for o in ko.Outcome} - {int(ko.Outcome.SHORT)}
+    short, goal = int(ko.Outcome.SHORT), int(ko.Outcome.GOAL)
+    assert np.sum((free == short) & (got == goal)) >= 20  # in off a bounce
+    assert np.sum(np.asarray(whole.landed) & (got == goal)) >= 20
+    assert np.sum(got == int(ko.Outcome.WOODWORK)) >= 10
+    assert np.mean(free != got) > 0.2
+    # Where the whole flight was integrated every output is its; elsewhere the contact-free
+    # flight's crossing (the same crossing, located on its own steps).
+    again = result.outputs["whole_flight"] == 1
+    assert 0.1 < again.mean() < 0.9
+    for key, want_whole, want_free in (
+            ("crossing_x_m", whole.crossing_position_m[:, 0], clean.crossing_position_m[:, 0]),
+            ("crossing_z_m", whole.crossing_position_m[:, 2], clean.crossing_position_m[:, 2]),
+            ("margin_m", whole.margin_m, clean.margin_m),
+            ("wall_clearance_m", whole.wall_clearance_m, clean.wall_clearance_m),
+            ("flight_time_s", jnp.where(whole.crossed, whole.crossing_t_s, whole.end_t_s),
+             jnp.where(clean.crossed, clean.crossing_t_s, clean.end_t_s))):
+        np.testing.assert_allclose(result.outputs[key][again], np.asarray(want_whole)[again],
+                                   rtol=0, atol=1e-11, err_msg=key)
+        np.testing.assert_allclose(result.outputs[key][~again], np.asarray(want_free)[~again],
+                                   rtol=0, atol=1e-11, err_msg=key)
+        np.testing.assert_allclose(result.outputs[key], np.asarray(want_whole), rtol=0,
+                                   atol=1e-5, err_msg=key)
+    # The contact-free flight's sweep (kickopt sweep --flight contact-free) is its own, all of
+    # it: clean entries only.
+    free_sweep = sweep(sampler, n, kick, scenario, integrator=integrator, chunk_size=n,
+                       whole_flight=False)
+    np.testing.assert_array_equal(free_sweep.outputs["outcome"], free)
+    assert not free_sweep.outputs["whole_flight"].any()
+    np.testing.assert_allclose(free_sweep.outputs["margin_m"], np.asarray(clean.margin_m),
+                               rtol=0, atol=1e-11)
 
 
 def test_the_frame_bound_skips_only_flights_clear_of_the_frame():
@@ -87,7 +112,3 @@ def test_the_frame_bound_skips_only_flights_clear_of_the_frame():
         lambda p, v, a: _outcome.woodwork_distance(p, v, scenario, a))(p, v, a))
     assert not np.any(~near & (distance < r))  # never skips a touch
     assert 0.1 < near.mean() < 0.9  # and does skip
-    # Gathered (few near the frame) and searched everywhere (many) agree with the search.
-    for searched in (near & (np.arange(n) < 300), near):
-        got = np.asarray(_decide.touches_frame(p, v, a, scenario, jnp.asarray(searched)))
-        np.testing.assert_array_equal(got, searched & (distance < r))

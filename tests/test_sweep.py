@@ -64,14 +64,16 @@ def test_grid_points_are_the_simulated_kicks():
     result = sweep(grid, grid.size, KICK, SCENARIO, integrator=STEP, chunk_size=128)
     speeds, scales = np.meshgrid(np.linspace(18.0, 30.0, 4), np.linspace(0.8, 1.2, 3),
                                  indexing="ij")
-    contact_free = eqx.filter_jit(ko.simulate_unjitted)
+    one = eqx.filter_jit(ko.simulate_unjitted)
     for i, (speed, scale) in enumerate(zip(speeds.ravel(), scales.ravel(), strict=True)):
         kick = KICK._replace(speed_mps=jnp.asarray(speed))
         model = ko.Aero.for_ball(ko.FOOTBALL.ball, cd_scale=scale)
-        # Sweeps map the contact-free flight (clean goals; README, "Whole and contact-free
-        # flights").
-        flight = contact_free(kick, SCENARIO, model, STEP, False, False)
-        assert result.outputs["outcome"][i] == int(flight.outcome)
+        # Outcomes are the whole flight's; the other outputs too where it was integrated,
+        # else the contact-free flight's (README, "Whole and contact-free flights").
+        whole = one(kick, SCENARIO, model, STEP, False, True)
+        assert result.outputs["outcome"][i] == int(whole.outcome)
+        again = bool(result.outputs["whole_flight"][i])
+        flight = whole if again else one(kick, SCENARIO, model, STEP, False, False)
         assert result.outputs["crossing_x_m"][i] == pytest.approx(
             float(flight.crossing_position_m[0]), abs=1e-12, nan_ok=True)
         assert result.outputs["crossing_z_m"][i] == pytest.approx(
@@ -81,7 +83,8 @@ def test_grid_points_are_the_simulated_kicks():
         time = flight.crossing_t_s if bool(flight.crossed) else flight.end_t_s
         assert result.outputs["flight_time_s"][i] == pytest.approx(float(time), abs=1e-12)
     np.testing.assert_array_equal(result.values[:, 0], speeds.ravel())
-    assert {int(c) for c in result.outputs["outcome"]} >= {0, 4}  # goals and short kicks
+    # The slowest kicks land short of the line and bounce in: the whole flight decides them.
+    assert {int(c) for c in result.outputs["whole_flight"]} == {0, 1}
 
 
 def test_shards_and_merge_rebuild_the_whole_sweep():
@@ -285,6 +288,8 @@ def test_cli_monte_carlo_json_contract(capsys):
     assert 0 < lo <= report["p_goal"] <= hi < 1
     assert report["outcomes"]["goal"] == pytest.approx(report["p_goal"])
     assert sum(report["outcomes"].values()) == pytest.approx(1.0)
+    assert report["flight"]["outcomes"] == "whole"
+    assert 0 < report["flight"]["whole_flight_share"] < 1
 
 
 def test_cli_shards_merge_into_the_full_sweep(capsys, tmp_path):

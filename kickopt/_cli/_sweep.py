@@ -145,6 +145,10 @@ def register(sub) -> None:
                    help="jax.distributed: how many processes")
     p.add_argument("--process-id", type=integer, default=None, metavar="I",
                    help="jax.distributed: this process, 0 to N-1 (0 writes the outputs)")
+    p.add_argument("--flight", choices=("whole", "contact-free"), default="whole",
+                   help="whose outcomes: the whole flight's (default: bounces, posts and bar, "
+                        "nets, wall, as kickopt simulate judges it) or the contact-free "
+                        "flight's (clean entries only, what kickopt solve plans on; faster)")
     p.add_argument("--out", default=None, metavar="FILE.npz",
                    help="write the sweep (a .json for --study)")
     p.add_argument("--csv", default=None, metavar="FILE.csv", help="also write one row per kick")
@@ -270,7 +274,8 @@ def _meta(mode, names, scenario, model, kick, result, tolerance, extra):
         "integrator": {"name": "rk4", "step_s": result.integrator.step_s,
                        "t_max_s": result.integrator.t_max_s},
         "tolerance_m": tolerance, "pilot_error_m": result.pilot_error_m,
-        "dtype": result.dtype, "size": result.size, **extra,
+        "dtype": result.dtype, "size": result.size,
+        "flight": "whole" if result.whole_flight else "contact-free", **extra,
     }
 
 
@@ -365,7 +370,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = sweep(sampler, size, kick, scenario, model, tolerance_m=args.tolerance,
                        integrator=integrator, dtype=args.dtype, chunk_size=args.chunk,
-                       devices=devices, index_range=index_range, progress=progress)
+                       devices=devices, index_range=index_range, progress=progress,
+                       whole_flight=args.flight == "whole")
     except ValueError as exc:  # no step meets the tolerance
         raise CliError(str(exc)) from None
     finally:
@@ -459,6 +465,11 @@ def _report(arrays, result, mode) -> dict:
     n = int(outputs["outcome"].size)
     report = {"mode": mode, "points": n, "scenario": meta["scenario"]["name"],
               "model": meta["model"]["model"]}
+    # Which flight decided: every outcome is the whole flight's (contacts included); the
+    # contact-free flight decides exactly those that meet nothing before they are decided.
+    again = float(np.mean(np.ravel(arrays["whole_flight"]))) if n else 0.0
+    report["flight"] = {"outcomes": meta["flight"], "whole_flight_share": again,
+                        "contact_free_share": 1.0 - again}
     if mode == "monte-carlo":
         report.update(monte_carlo_summary(outputs))
         report["kick"] = meta["kick"]
@@ -498,6 +509,13 @@ def _print_report(report, args) -> None:
           f"({report['kicks_per_s']:,.0f} kicks/s once running; {report['devices']} "
           f"device(s), {report['processes']} process(es), {report['dtype']})")
     print(f"integrator  RK4, {integrator['step_s'] * 1e3:g} ms steps ({how})")
+    if report["flight"]["outcomes"] == "whole":
+        print(f"flight      outcomes of the whole flight (bounces, frame, net, wall): "
+              f"{report['flight']['whole_flight_share'] * 100:.1f} % integrated whole, the "
+              "rest decided by the contact-free flight before any contact")
+    else:
+        print("flight      outcomes of the contact-free flight (clean entries only; "
+              "--flight whole for bounces, the frame, the net and the wall)")
     if report["mode"] == "monte-carlo":
         lo, hi = report["p_goal_ci95"]
         print(f"P(goal)     {report['p_goal']:.4f} (95 % interval {lo:.4f}-{hi:.4f}, "
