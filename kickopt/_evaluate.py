@@ -1,7 +1,7 @@
 """Scoring a kick under execution noise: Monte Carlo P(goal) and tolerance windows.
 
 Both evaluate many perturbed copies of a kick with one compiled program (a fixed-size chunk
-of RK4 flights at 50 ms steps) and judge each per Law 10.
+of RK4 flights at 100 ms steps) and judge each per Law 10.
 """
 
 from __future__ import annotations
@@ -49,9 +49,11 @@ class Noise(NamedTuple):
                          self.spin_radps, self.spin_radps], float)
 
 
-# RK4 step of the Monte Carlo and tolerance evaluations: judged to ~1 µm at the line
-# (benchmarks/README.md), far below the execution noise they sample.
-EVALUATION_STEP_S = 0.05
+# RK4 step of the Monte Carlo and tolerance evaluations. Against 5 ms steps, on 4096 noisy
+# copies of each solved default kick: no outcome changed, crossings within 3 µm (free kick)
+# and 37 µm (corner), wall gaps within 3 µm; at 50 ms it took twice as long for the same
+# outcomes (benchmarks/README.md, "Evaluation step"). Far below the execution noise sampled.
+EVALUATION_STEP_S = 0.1
 # Kicks per call of the evaluation program: P(goal) and the tolerance scans pad to whole
 # chunks, so one compiled program serves both.
 EVALUATION_CHUNK = 2048
@@ -87,7 +89,7 @@ def _outcomes(params, scenario, model, integrator):
 
 
 def evaluation_integrator(integrator: AbstractIntegrator) -> RK4:
-    """The RK4 used for Monte Carlo P(goal) and tolerance scans: 50 ms steps (10^4 flights)."""
+    """The RK4 used for Monte Carlo P(goal) and tolerance scans: 100 ms steps (10^4 flights)."""
     # Stages in a loop: in 128-lane blocks the four unrolled stages run no faster (0.05 s per
     # 2048 kicks either way, measured) and take 0.3 s longer to compile.
     return RK4(step_s=EVALUATION_STEP_S, t_max_s=min(integrator.t_max_s, 4.0))

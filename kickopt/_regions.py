@@ -184,7 +184,7 @@ def _robust_unjitted(starts, problem: SearchProblem, key):
                              entry - ROBUST_NOMINAL_ENTRY_M)
         return jnp.where(crossed, jax.nn.log_sigmoid(inside / ROBUST_REGION_WIDTH_M), -10.0), None
 
-    def log_p(u, eps, width):
+    def log_p_parts(u, eps, width):
         # The noise-free flight rides along with the draws as a zero shift: one copy of the
         # integrator in the loop body, not two (compile 12.9 -> 10.7 s of CPU, under load).
         shifts = jnp.concatenate([jnp.zeros_like(eps[:1]), eps]) * problem.sigma
@@ -192,27 +192,54 @@ def _robust_unjitted(starts, problem: SearchProblem, key):
         draws = jax.tree.map(lambda a: a[1:], flights)
         values, grads, _ = jax.vmap(lambda f: with_jacobian(lambda s: draw_scores(s, width),
                                                             f))(draws)
-        weights = jax.nn.softmax(values)
-        value = jax.scipy.special.logsumexp(values) - jnp.log(values.shape[0])
-        aim_value, aim_grad, _ = with_jacobian(aim, jax.tree.map(lambda a: a[0], flights))
-        return value + aim_value, weights @ grads + aim_grad
+        nominal = jax.tree.map(lambda a: a[0], flights)
+        aim_value, aim_grad, _ = with_jacobian(aim, nominal)
+        grad = jax.nn.softmax(values) @ grads + aim_grad
+        return (jax.scipy.special.logsumexp(values), aim_value, grad,
+                _margins(nominal.column(0), problem))
 
-    def value_and_grad(u, key, i):
-        width = _annealed(i, ROBUST_STEPS, ROBUST_WIDTH_M, 0.6)
-        eps = jax.random.normal(key, (ROBUST_SAMPLES, 5), u.dtype)
-        value, grad = log_p(u, eps, width)
-        return -value, -grad
+    import optax  # a fifth of a second to import: only when a region search runs
 
+    optimiser = optax.adam(optax.cosine_decay_schedule(ROBUST_LEARNING_RATE, ROBUST_STEPS,
+                                                       0.05))
+    mask = problem.free.astype(u0.dtype)
     key, check_key = jax.random.split(key)
-    u = _adam_loop(u0, problem, value_and_grad, ROBUST_STEPS, ROBUST_LEARNING_RATE, key)
-    # Starts compared on the same draws, at a narrow width: close to the Monte Carlo P.
-    check = jax.random.normal(check_key, (ROBUST_CHECK_SAMPLES, 5), u.dtype)
-    scores = jax.vmap(lambda v: jnp.exp(log_p(v, check, ROBUST_CHECK_WIDTH_M)[0]))(u)
+    check = jax.random.normal(check_key, (ROBUST_CHECK_SAMPLES, 5), u0.dtype)
+    checks = ROBUST_CHECK_SAMPLES // ROBUST_SAMPLES
 
-    def nominal(v):
-        return _margins(flight_with_tangents(v, problem).column(0), problem)
+    # ROBUST_STEPS steps of Adam, then `checks` more passes of the same body with u held,
+    # which score every start on the same ROBUST_CHECK_SAMPLES draws, ROBUST_SAMPLES at a
+    # time, at a narrow width (close to the Monte Carlo P). One body, so one copy of the
+    # flight and its tangents in the program, not three (the check and the nominal flights
+    # were copies of their own): its executable 3.3 -> 2.6 MB, less to load on a warm start
+    # (benchmarks/README.md, "Region targets and the robust search").
+    def body(i, carry):
+        u, state, key, lse, _, _ = carry
+        key, sub = jax.random.split(key)
+        keys = jax.random.split(sub, u.shape[0])
+        checking = i >= ROBUST_STEPS
+        width = jnp.where(checking, ROBUST_CHECK_WIDTH_M,
+                          _annealed(i, ROBUST_STEPS, ROBUST_WIDTH_M, 0.6))
+        fixed = jax.lax.dynamic_slice_in_dim(
+            check, jnp.maximum(i - ROBUST_STEPS, 0) * ROBUST_SAMPLES, ROBUST_SAMPLES)
 
-    state, crossed, entry, wall, gap = jax.vmap(nominal)(u)
+        def one(v, k):
+            eps = jnp.where(checking, fixed, jax.random.normal(k, (ROBUST_SAMPLES, 5), v.dtype))
+            return log_p_parts(v, eps, width)
+
+        draws_lse, aim_value, grad, margins = jax.vmap(one)(u, keys)
+        updates, new_state = jax.vmap(optimiser.update)(-grad * mask, state)
+        u = jnp.where(checking, u, u + updates)
+        state = jax.tree.map(lambda old, new: jnp.where(checking, old, new), state, new_state)
+        lse = jnp.where(checking, jnp.logaddexp(lse, draws_lse), lse)
+        return u, state, key, lse, aim_value, margins
+
+    shapes = jax.eval_shape(jax.vmap(lambda v: log_p_parts(v, check[:ROBUST_SAMPLES], 1.0)), u0)
+    lse, aim_value, _, margins = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    carry = (u0, jax.vmap(optimiser.init)(u0), key, lse - jnp.inf, aim_value, margins)
+    u, _, _, lse, aim_value, margins = jax.lax.fori_loop(0, ROBUST_STEPS + checks, body, carry)
+    scores = jnp.exp(lse - jnp.log(ROBUST_CHECK_SAMPLES) + aim_value)
+    state, crossed, entry, wall, gap = margins
     inside = jax.vmap(lambda s: _region_margin(s[0], s[2], region))(state)
     usable = crossed & (inside >= 0.0) & (entry > 0.5 * ROBUST_NOMINAL_ENTRY_M) & (wall >= 0.0)
     best = jnp.argmax(jnp.where(usable, scores, -1.0 + scores))

@@ -405,3 +405,30 @@ def test_cli_table_plot_and_bad_flags(capsys, tmp_path):
         err = capsys.readouterr().err
         assert code == 2, argv
         assert flag in err and err.count("\n") == 1 and "Traceback" not in err, (argv, err)
+
+
+@pytest.mark.parametrize("scenario_name, cli_kick", [
+    # The default answers of `solve --scenario free-kick` and `solve` (corner), rounded.
+    ("free-kick", (29.08, 12.54, -16.55, -8.19, 0.0)),
+    ("corner", (37.64, 13.22, 14.76, 10.66, 0.0)),
+])
+def test_evaluation_step_judges_noisy_kicks_like_a_fine_step(scenario_name, cli_kick):
+    # P(goal) and the tolerance windows run at the evaluation step: on noisy copies of the
+    # solved kicks it must give the outcomes, crossings and wall gaps of 20x finer steps.
+    from kickopt._evaluate import _outcomes, evaluation_integrator
+
+    scenario = {"free-kick": k.free_kick, "corner": k.corner}[scenario_name]()
+    model = k.default_model(scenario)
+    kick = k.Kick.from_cli_units(*cli_kick)
+    p = np.asarray([float(v) for v in tuple(kick)[:5]])
+    sigma = np.asarray(k.Noise().sigma())[:5]
+    noisy = p + np.random.default_rng(3).normal(size=(512, 5)) * sigma
+    coarse = evaluation_integrator(k.RK4())
+    fine = k.RK4(step_s=coarse.step_s / 20, t_max_s=coarse.t_max_s)
+    codes, gaps, crossings = _outcomes(noisy, scenario, model, coarse)
+    codes_ref, gaps_ref, crossings_ref = _outcomes(noisy, scenario, model, fine)
+    np.testing.assert_array_equal(codes, codes_ref)
+    assert len(set(codes_ref.tolist())) >= 2  # goals and misses both judged
+    np.testing.assert_allclose(crossings, crossings_ref, rtol=0, atol=1e-4)
+    has_gap = gaps_ref < 5.0
+    np.testing.assert_allclose(gaps[has_gap], gaps_ref[has_gap], rtol=0, atol=1e-4)
