@@ -110,7 +110,8 @@ def call(name: str, fn: Callable, *args, compiler_options: dict | None = None):
     key, leaves, static, treedef = _key(name, args)
     if key not in _loaded:
         future = _pending.pop(key, None)
-        _loaded[key] = (future.result() if future is not None
+        loaded = None if future is None else future.result()
+        _loaded[key] = (loaded if loaded is not None
                         else (*_prepare(name, key, fn, static, treedef, leaves), None))
     exported, out_tree, compiled = _loaded[key]
     if exported is None:  # not exportable (e.g. a host callback): plain jit
@@ -153,8 +154,10 @@ def prefetch(name: str, fn: Callable, *args, compiler_options: dict | None = Non
 
     The trace is Python and runs here; XLA's compile runs outside Python's lock, in a worker
     thread, while the caller goes on: on a cold start the solver compiles while the
-    clean-entry check is traced, and both compile at once on two cores. Nothing happens
-    when the cache is off (library calls compile on first use, as jit does).
+    clean-entry check is traced, and both compile at once on two cores. On a warm start
+    (the exported program on disk) the worker also deserialises and lowers it, and the
+    caller goes straight on. Nothing happens when the cache is off (library calls compile
+    on first use, as jit does).
 
     Arguments:
         name, fn, compiler_options: as for :func:`call`.
@@ -166,6 +169,23 @@ def prefetch(name: str, fn: Callable, *args, compiler_options: dict | None = Non
     key, leaves, static, treedef = _key(name, args)
     if key in _loaded or key in _pending:
         return
+    if _executor is None:
+        _executor = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="kickopt-compile")
+    path = _exported_path(name, key)
+    if path.exists():
+        # Warm: deserialise, lower and load in the background too, so that the caller goes
+        # on to run the programs already loaded (XLA computes outside Python's lock) while
+        # the next ones are lowered. A file that does not load is left to the call.
+        def load_it():
+            try:
+                exported, out_tree = _deserialize(path)
+                lowered = jax.jit(exported.call).lower(*leaves)
+                return exported, out_tree, lowered.compile(compiler_options)
+            except Exception:  # noqa: BLE001 (the call prepares it afresh)
+                return None
+
+        _pending[key] = _executor.submit(load_it)
+        return
     exported, out_tree = _prepare(name, key, fn, static, treedef, leaves)
     if exported is None:
         _loaded[key] = (None, None, None)
@@ -175,8 +195,6 @@ def prefetch(name: str, fn: Callable, *args, compiler_options: dict | None = Non
     except Exception:  # noqa: BLE001 (the call compiles it instead)
         _loaded[key] = (exported, out_tree, None)
         return
-    if _executor is None:
-        _executor = concurrent.futures.ThreadPoolExecutor(2, thread_name_prefix="kickopt-compile")
 
     def compile_it():
         try:
@@ -187,11 +205,19 @@ def prefetch(name: str, fn: Callable, *args, compiler_options: dict | None = Non
     _pending[key] = _executor.submit(compile_it)
 
 
+def _exported_path(name: str, key: str) -> Path:
+    return _directory / "exported" / f"{name}-{key}.bin"
+
+
+def _deserialize(path: Path):
+    blob = pickle.loads(path.read_bytes())
+    return jax.export.deserialize(blob["program"]), blob["out_tree"]
+
+
 def _prepare(name, key, fn, static, treedef, leaves):
-    path = _directory / "exported" / f"{name}-{key}.bin"
+    path = _exported_path(name, key)
     try:
-        blob = pickle.loads(path.read_bytes())
-        exported, out_tree = jax.export.deserialize(blob["program"]), blob["out_tree"]
+        exported, out_tree = _deserialize(path)
     except Exception:  # noqa: BLE001 (missing, partial or stale: export afresh)
         exported, out_tree = _export(path, fn, static, treedef, leaves)
     return exported, out_tree

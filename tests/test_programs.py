@@ -83,6 +83,28 @@ def test_prefetch_compiles_in_the_background_and_the_call_uses_it(cache, monkeyp
     assert len(list((cache / "exported").glob("crossing-*.bin"))) == 1
 
 
+def test_a_warm_prefetch_loads_in_the_background_and_a_bad_file_falls_back(cache, monkeypatch):
+    kick = k.Kick.from_cli_units(24.0, 9.0, 2.0, 4.0)
+    scenario, model = k.penalty(), k.Aero.for_ball(k.FOOTBALL.ball)
+    _programs.call("crossing", _crossing, kick, scenario, model, k.RK4())  # exported
+    other = k.Kick.from_cli_units(21.0, 12.0, -4.0, -1.0)
+    expected = np.asarray(k.simulate(other, scenario, model).crossing_position_m)
+    prepared, real = [], _programs._prepare
+    monkeypatch.setattr(_programs, "_prepare", lambda *a: prepared.append(1) or real(*a))
+    for corrupt in (False, True):
+        _programs.enable(cache)  # a new process
+        prepared.clear()
+        if corrupt:  # a file cut short: the call exports it afresh
+            (path,) = (cache / "exported").glob("crossing-*.bin")
+            path.write_bytes(path.read_bytes()[:100])
+        _programs.prefetch("crossing", _crossing, kick, scenario, model, k.RK4())
+        assert len(_programs._pending) == 1 and not prepared  # nothing done in this thread
+        out = _programs.call("crossing", _crossing, other, scenario, model, k.RK4())
+        np.testing.assert_allclose(np.asarray(out), expected, rtol=0, atol=1e-12)
+        assert prepared == ([1] if corrupt else [])
+    assert len(list((cache / "exported").glob("crossing-*.bin"))) == 1
+
+
 def test_calls_inside_prefetching_only_prefetch(cache):
     kick = k.Kick.from_cli_units(23.0, 11.0, 1.0, 2.0)
     scenario, model = k.penalty(), k.Aero.for_ball(k.FOOTBALL.ball)
