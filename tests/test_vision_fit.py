@@ -204,3 +204,31 @@ def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before()
     # Nothing crossed before it: its crossing was not observed, and says so.
     d = decision_from_fit(inside, Verdict.GOAL, 108, 0.45, earlier=[inside])
     assert d.t_s == 0.421 and d.extra["crossing_observed"] is False
+
+
+def test_segments_join_only_where_one_ball_could_have_moved():
+    from vision._judge import segments_join
+    from vision._reconstruct import Point3
+
+    def points(t0, p0, v, n, cov):
+        return [Point3(t0 + i / 240, np.asarray(p0) + np.asarray(v) * (i / 240), cov, (0, 1))
+                for i in range(n)]
+
+    tight = np.eye(3) * 0.003**2
+    r = GOAL.ball_radius_m
+    # A bounce off the keeper: the ball turns round where it was (position continuous).
+    before = points(0.0, (0.0, -1.0, 1.0), (0.0, 20.0, 0.0), 8, tight)
+    end = before[-1].position_m + np.array([0.0, 20.0 / 240, 0.0])
+    after = points(8 / 240, end, (0.0, -10.0, 2.0), 8, tight)
+    assert segments_join(before, after, r)
+    # The "ball" after a 17 ms gap is a metre to the side: at 20 m/s it could have moved
+    # 33 cm. Another object.
+    after = points(4 / 240 + 7 / 240, end + np.array([1.0, 0.0, 0.0]), (0.0, 20.0, 0.0), 8,
+                   tight)
+    assert not segments_join(before, after, r)
+    # The same jump along a lone camera's ray (its depth known to a metre there): it may be
+    # the ball, placed wrongly along the ray.
+    ray = np.diag([1.0, 0.003**2, 0.003**2])
+    after = points(4 / 240 + 7 / 240, end + np.array([1.0, 0.0, 0.0]), (0.0, 20.0, 0.0), 8,
+                   ray)
+    assert segments_join(before, after, r)

@@ -27,7 +27,7 @@ from ._crossing import LONE_GROUND_RMS_PX, SegmentFit, SegmentFitter, contact_kn
 from ._decision import Decision, Verdict, best_fit, decision_from_fit, verdict
 from ._detect import BallDetector
 from ._goal import GoalFrame
-from ._track import Track, Tracker, kinematic_fit
+from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
 from ._video import Frame
 
 # A segment is worth a physics fit when its raw points come this close to the goal box, m.
@@ -60,6 +60,35 @@ def track_velocity(observations, radius_m: float) -> np.ndarray:
     """A segment's velocity at its first observation (a local kinematic fit), m/s."""
     k = kinematic_fit([o.point for o in observations], radius_m, t_ref=observations[0].t_s)
     return k.velocity_mps
+
+
+def segments_join(before: list, after: list, radius_m: float) -> bool:
+    """Whether two consecutive segments' points can be one ball's.
+
+    A contact changes the velocity, never the position, and adds no speed beyond the faster
+    of the two segments' own: between the last point of one and the first of the next the
+    ball moves at most that speed times the gap. A jump beyond that by 5 standard errors (of
+    the two ends, along the jump) is another object followed into the same track.
+
+    Arguments:
+        before: the earlier segment's last points (:class:`~vision._reconstruct.Point3`).
+        after: the later segment's first points.
+        radius_m: the ball's radius, m.
+    """
+    if len(before) < 2 or len(after) < 2:
+        return True
+    k0 = kinematic_fit(before, radius_m, t_ref=before[-1].t_s)
+    k1 = kinematic_fit(after, radius_m, t_ref=after[0].t_s)
+    gap = after[0].t_s - before[-1].t_s
+    jump = k1.position_m - k0.position_m
+    length = float(np.linalg.norm(jump))
+    if length < 1e-9:
+        return True
+    speed = min(max(float(np.linalg.norm(k0.velocity_mps)),
+                    float(np.linalg.norm(k1.velocity_mps))), MAX_SPEED_MPS)
+    d = jump / length
+    sigma = math.sqrt(max(float(d @ (k0.covariance[:3, :3] + k1.covariance[:3, :3]) @ d), 0.0))
+    return length - speed * gap <= 5.0 * sigma + 0.05
 
 
 class Judge:
@@ -374,6 +403,24 @@ class Judge:
                 return True
         return False
 
+    def _joins_next(self, track: Track, index: int) -> bool:
+        if index + 1 >= len(track.segments):
+            return True
+        return segments_join([o.point for o in track.segment_points(index)[-8:]],
+                             [o.point for o in track.segment_points(index + 1)[:8]],
+                             self.goal.ball_radius_m)
+
+    def _decides(self, track: Track, fit: SegmentFit) -> bool:
+        # A segment that cannot be the ball of the segment after it, seen by fewer cameras
+        # than that one: another object (a head, a hand, a second ball) that the track
+        # followed before it found the ball; its fit decides nothing about the play.
+        k = fit.segment
+        if k + 1 >= len(track.segments) or self._joins_next(track, k):
+            return True
+        cams = {c for o in track.segment_points(k) for c in o.blobs}
+        cams_next = {c for o in track.segment_points(k + 1) for c in o.blobs}
+        return len(cams) >= len(cams_next)
+
     def _heading_in(self, track: Track) -> bool:
         # Still flying or rolling towards the goal, within reach of it.
         kin = track.kinematics(self.goal.ball_radius_m)
@@ -405,7 +452,7 @@ class Judge:
                 done.add(track.segments[part].first)
         frame_no = self.last_frame if frame is None else frame.index
         t_now = self.last_t_s if frame is None else frame.t_s
-        fit = best_fit(list(state.fits.values()))
+        fit = best_fit([f for f in state.fits.values() if self._decides(track, f)])
         if fit is None:
             depth, sigma, t_deep, _ = state.deepest_raw
             p = state.deepest_point
