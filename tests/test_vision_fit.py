@@ -31,7 +31,8 @@ def _cams():
     return tuple(out)
 
 
-def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None):
+def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None,
+             end_knot=None):
     cam_i, ts, uv, sig, rad, srad = [], [], [], [], [], []
     for k, cam in enumerate(cams):
         p = path.position_at(times)
@@ -44,7 +45,7 @@ def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, kno
         rad += list(r * (1 + rng.normal(0.0, 0.02, len(times))))
         srad += list(0.02 * r) if with_size else [np.inf] * len(times)
     return pad_observations(np.array(cam_i), np.array(ts), np.array(uv), np.array(sig),
-                            np.array(rad), np.array(srad), size, knot=knot)
+                            np.array(rad), np.array(srad), size, knot=knot, end_knot=end_knot)
 
 
 def test_fit_recovers_a_curling_shot_and_its_crossing():
@@ -175,16 +176,28 @@ def test_knot_pins_a_one_camera_segment_after_a_contact():
     p0, v0 = path.state_at(times[0])
     theta0 = initial_theta(False, p0 + np.array([0.1, 0.1, -0.05]), v0 * 0.95)
     errors = {}
-    for name, knot in (("none", None), ("knot", (0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2))):
+    t_end = times[-1] + 0.5 / FPS
+    end = (t_end, path.position_at(t_end) - 0.002, np.eye(3) * 0.003**2)
+    for name, knots in (("none", (None, None)),
+                        ("knot", ((0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2), None)),
+                        ("both", ((0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2), end))):
         data = _observe(path, cams[1:], times, 0.5, np.random.default_rng(7), fitter.max_obs,
-                        knot=knot)
+                        knot=knots[0], end_knot=knots[1])
         r = fit_segment(fitter.air, theta0, AERO, stack, data)
         r = type(r)(*(np.asarray(v) for v in r))
-        errors[name] = np.linalg.norm(r.theta[:3] - p0)
+        fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, t_end, times[-1], np.full(len(times),
+                                                                                     0.5))
+        cross = (np.inf if fit.crossing_m is None else
+                 np.hypot(*(np.asarray(fit.crossing_m) - truth.crossing_m)[[0, 2]]))
+        errors[name] = (np.linalg.norm(r.theta[:3] - p0), cross)
     # Without the knot the depth along the camera's rays is free (metres off here); with it
-    # the start is within the knot's few millimetres.
-    assert errors["knot"] < 0.008
-    assert errors["none"] > 0.05
+    # the start is within the knot's few millimetres, but the velocity along the rays is
+    # not pinned (the crossing 7 cm off, as the bar clip of benchmarks/README.md); with the
+    # contact that ended the segment pinned too, the crossing is within the 15 mm.
+    assert errors["knot"][0] < 0.008
+    assert errors["none"][0] > 0.05
+    assert errors["both"][1] < 0.015
+    assert errors["knot"][1] > 3 * errors["both"][1]
 
 
 def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before():
@@ -232,3 +245,20 @@ def test_segments_join_only_where_one_ball_could_have_moved():
     after = points(4 / 240 + 7 / 240, end + np.array([1.0, 0.0, 0.0]), (0.0, 20.0, 0.0), 8,
                    ray)
     assert segments_join(before, after, r)
+
+
+def test_contact_knot_back_is_the_next_segment_followed_back_to_the_gap():
+    from vision._crossing import contact_knot_back
+
+    # The ball at rest against the keeper's hands from 0.71 s; the segment before was last
+    # seen at 0.70 s rolling at 3 m/s.
+    after = _segment_fit(segment=2, observed_s=(0.71, 0.9), path_m=np.array([[1.8, 0.09, 0.11]]),
+                         start_v_mps=np.zeros(3), start_cov_m2=np.eye(3) * 0.002**2)
+    t, p, cov = contact_knot_back(after, 0.70, np.array([0.0, 3.0, 0.0]))
+    assert t == pytest.approx(0.705)
+    np.testing.assert_allclose(p, [1.8, 0.09, 0.11])
+    # Where in the gap the contact was is unknown: the speed lost times half the gap.
+    assert np.sqrt(cov[1, 1]) == pytest.approx(np.hypot(0.002, 3.0 * 0.005))
+    assert contact_knot_back(_segment_fit(margin_sigma_m=np.inf, path_m=np.zeros((1, 3)),
+                                          start_v_mps=np.zeros(3), start_cov_m2=np.eye(3)),
+                             0.05, np.zeros(3)) is None

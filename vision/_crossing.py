@@ -92,6 +92,9 @@ class SegmentFit:
     reach_m: np.ndarray | None = None
     reach_v_mps: np.ndarray | None = None
     reach_cov_m2: np.ndarray | None = None
+    # The fitted state at the first observation: velocity (m/s) and position covariance (m^2).
+    start_v_mps: np.ndarray | None = None
+    start_cov_m2: np.ndarray | None = None
 
 
 class SegmentFitter:
@@ -133,7 +136,7 @@ class SegmentFitter:
             jax.block_until_ready(fit_segment(fitter, theta, self.aero, self.stack, obs).theta)
 
     def fit(self, track: Track, segment: int, *, closed: bool,
-            after_flight: bool = False, knot=None) -> SegmentFit | None:
+            after_flight: bool = False, knot=None, end_knot=None) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -144,6 +147,8 @@ class SegmentFitter:
             after_flight: the ball may have been in the air just before the segment.
             knot: ``(t_s, position_m, covariance_m2)``: where the contact that began the
                 segment happened (see :func:`contact_knot`), or None.
+            end_knot: the same for the contact that ended it, by the next segment's fit
+                (see :func:`contact_knot_back`), or None.
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -166,6 +171,9 @@ class SegmentFitter:
             knot = None  # the contact is older than the window (or not before it)
         if knot is not None:
             t_ref = knot[0]
+        if end_knot is not None and not (t_last <= end_knot[0] <= t_ref + self.window_s
+                                         + 0.5 * self.extra_s):
+            end_knot = None
         cams, ts, uv, sig, rad, sig_rad = [], [], [], [], [], []
         cams_seen = {k for o in window for k in o.blobs}
         use_size = len(cams_seen) == 1
@@ -186,7 +194,9 @@ class SegmentFitter:
                                 np.array(rad), np.array(sig_rad), self.max_obs,
                                 spin_prior_radps=15.0 if use_size else SPIN_PRIOR_RADPS,
                                 knot=None if knot is None else
-                                (knot[0] - t_ref, knot[1], knot[2]))
+                                (knot[0] - t_ref, knot[1], knot[2]),
+                                end_knot=None if end_knot is None else
+                                (end_knot[0] - t_ref, end_knot[1], end_knot[2]))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
@@ -376,6 +386,10 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
                      - t_last_obs) ** 2) ** 2)[:, None, None] * np.eye(3)
     if not math.isfinite(margin_sigma):
         cov_r = np.full_like(cov_r, np.inf)
+    st_0, jc_0 = _interp(r, np.array([t_first]))
+    cov_0 = jc_0[0, :3] @ cov @ jc_0[0, :3].T + SYSTEMATIC_SIGMA_M**2 * np.eye(3)
+    if not math.isfinite(margin_sigma):
+        cov_0 = np.full_like(cov_0, np.inf)
     return SegmentFit(
         track=track_id, segment=segment, rolling=rolling,
         observed_s=(t_first + t_ref, t_last_obs + t_ref), margin_m=margin,
@@ -385,7 +399,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         chi2_dof=float(r.chi2 / r.dof), iterations=int(r.iterations),
         path_t_s=t_out + t_ref, path_m=st_out[:, :3], path_sigma_m=sig_out,
         reach_t_s=t_reach + t_ref, reach_m=st_r[:, :3], reach_v_mps=st_r[:, 3:6],
-        reach_cov_m2=cov_r)
+        reach_cov_m2=cov_r, start_v_mps=st_0[0, 3:6].copy(), start_cov_m2=cov_0)
 
 
 def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:
@@ -437,3 +451,31 @@ def contact_knot(before: SegmentFit, t_next_s: float, v_next_mps: np.ndarray, go
     half = 0.5 * (float(t[len(pos) - 1]) - float(t[0]))
     dv = float(np.linalg.norm(np.asarray(v_next_mps) - vel[k]))
     return float(t[k]), pos[k].copy(), cov[k] + (dv * half) ** 2 * np.eye(3)
+
+
+def contact_knot_back(after: SegmentFit, t_prev_s: float, v_prev_mps: np.ndarray):
+    """Where the contact that ended a segment happened, from the next segment's fit: its
+    path at its first observation, followed back to the middle of the gap since the earlier
+    segment's last observation (at ``t_prev_s``), with the change of velocity times half the
+    gap in its covariance (the contact's moment in the gap is not known).
+
+    Arguments:
+        after: the later segment's fit.
+        t_prev_s: the earlier segment's last observation, s.
+        v_prev_mps: the earlier segment's velocity there, m/s.
+
+    Returns:
+        ``(t_s, position_m, covariance_m2)``, or None where the later fit cannot say.
+    """
+    if (after.start_cov_m2 is None or after.path_m is None or not len(after.path_m)
+            or not math.isfinite(after.margin_sigma_m)
+            or not np.all(np.isfinite(after.start_cov_m2))):
+        return None
+    t1 = after.observed_s[0]
+    if not t_prev_s < t1:
+        return None
+    half = 0.5 * (t1 - t_prev_s)
+    v1 = after.start_v_mps
+    dv = float(np.linalg.norm(v1 - np.asarray(v_prev_mps)))
+    p = after.path_m[0] - v1 * half
+    return t1 - half, p, after.start_cov_m2 + (dv * half) ** 2 * np.eye(3)

@@ -77,10 +77,11 @@ class Observations(NamedTuple):
         mask: real observations.
         spin_prior_radps: the spin prior's standard deviation, rad/s (scalar; small for one
             camera, whose scale comes from gravity alone, which a free Magnus force mimics).
-        knot_t_s: time of the contact that began the segment (since the reference time), s.
-        knot_m: where the ball was then, by the previous segment's fit, m.
-        knot_whiten: ``(3, 3)`` the inverse of the Cholesky factor of its covariance (zero:
-            no knot), 1/m.
+        knot_t_s: ``(2,)`` times of the contacts that began and ended the segment (since the
+            reference time), s.
+        knot_m: ``(2, 3)`` where the ball was then, by the neighbouring segments' fits, m.
+        knot_whiten: ``(2, 3, 3)`` the inverses of the Cholesky factors of their covariances
+            (zero: no knot), 1/m.
     """
 
     camera: Int[Array, " M"]
@@ -91,9 +92,9 @@ class Observations(NamedTuple):
     sigma_radius_px: Float[Array, " M"]
     mask: Bool[Array, " M"]
     spin_prior_radps: Float[Array, ""]
-    knot_t_s: Float[Array, ""]
-    knot_m: Float[Array, " 3"]
-    knot_whiten: Float[Array, "3 3"]
+    knot_t_s: Float[Array, " 2"]
+    knot_m: Float[Array, "2 3"]
+    knot_whiten: Float[Array, "2 3 3"]
 
 
 class FitResult(NamedTuple):
@@ -211,12 +212,17 @@ class TrackFitter(eqx.Module):
 
     def _knot(self, grid, rate, obs: Observations):
         # A contact moves the ball's velocity, not its position: the segment starts where
-        # the previous one ended (whitened residual; all zero without a knot).
+        # the previous one ended, and ends where the next one starts (whitened residuals;
+        # zero without a knot).
         h = self.step_s
-        k = jnp.clip(jnp.floor(obs.knot_t_s / h).astype(jnp.int32), 0, self.num_steps - 1)
-        s = (obs.knot_t_s - k * h) / h
-        p = _hermite(s, h, grid[k], rate[k], grid[k + 1], rate[k + 1])[:3]
-        return obs.knot_whiten @ (p - obs.knot_m)
+
+        def one(t, m, whiten):
+            k = jnp.clip(jnp.floor(t / h).astype(jnp.int32), 0, self.num_steps - 1)
+            s = (t - k * h) / h
+            p = _hermite(s, h, grid[k], rate[k], grid[k + 1], rate[k + 1])[:3]
+            return whiten @ (p - m)
+
+        return jax.vmap(one)(obs.knot_t_s, obs.knot_m, obs.knot_whiten).ravel()
 
     def _prior(self, theta, obs: Observations):
         if self.rolling:
@@ -283,8 +289,8 @@ class TrackFitter(eqx.Module):
 
         m = obs.mask.shape[0]
         n_grid = self.num_steps + 1
-        blank = (theta0, jnp.zeros((3 * m + 12, 9), theta0.dtype),
-                 jnp.zeros((3 * m + 12,), theta0.dtype), jnp.zeros((m, 3), theta0.dtype),
+        blank = (theta0, jnp.zeros((3 * m + 15, 9), theta0.dtype),
+                 jnp.zeros((3 * m + 15,), theta0.dtype), jnp.zeros((m, 3), theta0.dtype),
                  jnp.zeros((n_grid, 9), theta0.dtype), jnp.zeros((n_grid, 9), theta0.dtype),
                  jnp.zeros((n_grid, 9, 9), theta0.dtype))
         init = (theta0, jnp.asarray(1e-3, theta0.dtype), jnp.asarray(0),
@@ -373,11 +379,11 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                      size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS,
-                     knot=None) -> Observations:
+                     knot=None, end_knot=None) -> Observations:
     """Observations padded (or cut, keeping the latest) to ``size``.
 
-    ``knot``: ``(t_s, position_m, covariance_m2)`` of the contact that began the segment
-    (times from the reference time, as ``t_s``), or None."""
+    ``knot``, ``end_knot``: ``(t_s, position_m, covariance_m2)`` of the contacts that began
+    and ended the segment (times from the reference time, as ``t_s``), or None."""
     n = len(t_s)
     if n > size:
         sl = slice(n - size, n)
@@ -392,11 +398,11 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
 
     mask = np.concatenate([np.ones(n, bool), np.zeros(pad, bool)])
     put = jax.device_put
-    if knot is None:
-        knot_t, knot_p, whiten = 0.0, np.zeros(3), np.zeros((3, 3))
-    else:
-        knot_t, knot_p, cov = float(knot[0]), np.asarray(knot[1], float), np.asarray(knot[2])
-        whiten = np.linalg.inv(np.linalg.cholesky(cov + 1e-12 * np.eye(3)))
+    knot_t, knot_p, whiten = np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
+    for i, k in enumerate((knot, end_knot)):
+        if k is not None:
+            knot_t[i], knot_p[i] = float(k[0]), np.asarray(k[1], float)
+            whiten[i] = np.linalg.inv(np.linalg.cholesky(np.asarray(k[2]) + 1e-12 * np.eye(3)))
     return Observations(put(p(camera, 0)), put(p(t_s, 0.0)), put(p(uv_px, 0.0, (2,))),
                         put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
                         put(p(sigma_radius_px, math.inf)), put(mask),

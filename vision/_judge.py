@@ -23,7 +23,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._calibration import Calibration
-from ._crossing import LONE_GROUND_RMS_PX, SegmentFit, SegmentFitter, contact_knot
+from ._crossing import (
+    LONE_GROUND_RMS_PX,
+    SegmentFit,
+    SegmentFitter,
+    contact_knot,
+    contact_knot_back,
+)
 from ._decision import Decision, Verdict, best_fit, decision_from_fit, verdict
 from ._detect import BallDetector
 from ._goal import GoalFrame
@@ -272,7 +278,8 @@ class Judge:
             state.fits = {k: v for k, v in state.fits.items() if k < segment}
         return parts
 
-    def _fit(self, track: Track, segment: int, closed: bool) -> SegmentFit | None:
+    def _fit(self, track: Track, segment: int, closed: bool,
+             end_knot=None) -> SegmentFit | None:
         start = time.perf_counter()
         # Whether the ball may have been in the air just before (unless the segment before
         # it was a roll that explains its images, or there was none).
@@ -281,7 +288,7 @@ class Judge:
                   and before.rms_px <= LONE_GROUND_RMS_PX)
         fit = self.fitter.fit(track, segment, closed=closed,
                               after_flight=segment > 0 and not rolled,
-                              knot=self._knot(track, segment, before))
+                              knot=self._knot(track, segment, before), end_knot=end_knot)
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
         if fit is not None:
@@ -410,6 +417,29 @@ class Judge:
                              [o.point for o in track.segment_points(index + 1)[:8]],
                              self.goal.ball_radius_m)
 
+    def _pin_ends(self, track: Track, state: _TrackState) -> None:
+        # At the play's end the segment after each contact is known too: it pins where the
+        # segment before ended (the ball at the contact, often its deepest point: a keeper's
+        # save, a clearance). Each fitted segment with a fitted successor is refitted with
+        # both ends pinned, and kept where that fit holds.
+        for k in sorted(state.fits):
+            after = state.fits.get(k + 1)
+            if after is None or k + 1 >= len(track.segments) or not self._joins_next(track, k):
+                continue
+            obs = track.segment_points(k)
+            if len(obs) < 3:
+                continue
+            v_prev = kinematic_fit([o.point for o in obs[-8:]], self.goal.ball_radius_m,
+                                   t_ref=obs[-1].t_s).velocity_mps
+            end = contact_knot_back(after, obs[-1].t_s, v_prev)
+            if end is None:
+                continue
+            old = state.fits[k]
+            fit = self._fit(track, k, closed=True, end_knot=end)
+            if fit is None or not math.isfinite(fit.margin_sigma_m):
+                state.fits[k] = old
+            # (The successor's own fit is not redone: its start was pinned when it was fitted.)
+
     def _decides(self, track: Track, fit: SegmentFit) -> bool:
         # A segment that cannot be the ball of the segment after it, seen by fewer cameras
         # than that one: another object (a head, a hand, a second ball) that the track
@@ -450,6 +480,7 @@ class Judge:
                 if len(track.segments[part]) >= 3:
                     self._fit(track, part, closed=True)
                 done.add(track.segments[part].first)
+        self._pin_ends(track, state)
         frame_no = self.last_frame if frame is None else frame.index
         t_now = self.last_t_s if frame is None else frame.t_s
         fit = best_fit([f for f in state.fits.values() if self._decides(track, f)])
