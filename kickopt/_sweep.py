@@ -397,8 +397,9 @@ def choose_integrator(
     integrated in ``dtype`` at a step ``h`` and at ``h / 2``. RK4's error (and that of its
     Hermite-located crossing) falls as ``h^4``, so the largest difference between the two,
     times 16/15, is the error at ``h`` (Richardson), and ``h (target / error)^(1/3)`` (a
-    cautious exponent) the step that meets the target; the step used is the largest of
-    ``h``, ``0.8 h``, ``0.64 h``, ``h / 2`` below it (halving ``h`` again where none is).
+    cautious exponent) the step that meets the target; the step used is that rounded down to
+    a whole millisecond, between ``h / 2`` and ``h`` (halving ``h`` again where it is below
+    ``h / 2``).
     The target is :data:`PILOT_SAFETY` of the tolerance: the pilot is a sample of the sweep.
 
     Arguments:
@@ -430,7 +431,8 @@ def choose_integrator(
         # in its asymptotic regime (measured ratios of 8-16 per halving).
         wanted = h * (target / error) ** (1.0 / 3.0)
         if wanted >= h / 2:
-            step = next(h * f for f in (1.0, 0.8, 0.64, 0.5) if h * f <= wanted * (1 + 1e-9))
+            # The wanted step rounded down to a whole millisecond (at most h).
+            step = max(h / 2, min(h, math.floor(wanted * 1e3 * (1 + 1e-9)) / 1e3))
             error *= (step / h) ** 3
             break
         if h / 4 < MIN_STEP_S:

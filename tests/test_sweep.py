@@ -145,7 +145,7 @@ def test_chosen_step_meets_the_tolerance_against_dop853():
     n = 256
     integrator, estimate = _sweep.choose_integrator(sampler, n, KICK, SCENARIO, model, 1e-3)
     assert 0.05 <= integrator.step_s <= _sweep.MAX_STEP_S and estimate <= 0.5e-3
-    # The pilot's own program at the chosen step (compiled already when it is h or h/2).
+    # The pilot's own program at the chosen step.
     idx = jax.device_put(_sweep._pilot_indices(n))
     chosen = ko.RK4(step_s=integrator.step_s, t_max_s=integrator.t_max_s)
     out = _sweep._pilot(idx, sampler, _sweep.cast(KICK, "float64"), model, SCENARIO, chosen)
@@ -357,6 +357,7 @@ def test_interrupted_sweep_leaves_no_file(capsys, tmp_path, monkeypatch):
     (("--noise", "speed=1", "--samples", "0"), "--samples"),
     (("--grid", "speed=20:30:4", "--tolerance", "0"), "--tolerance"),
     (("--grid", "speed=20:30:4", "--devices", "99"), "--devices 99"),
+    (("--grid", "speed=20:30:4", "--devices", "0"), "--devices 0: use all or a whole number"),
     (("--grid", "speed=20:30:4", "--shard", "3/2"), "--shard"),
     (("--grid", "speed=20:30:4", "--shard", "0/2"), "--shard needs --out"),
     (("--grid", "cd_scale=1:2:3", "--model", "vacuum"), "aero model"),

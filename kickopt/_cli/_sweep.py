@@ -194,15 +194,26 @@ def _devices(args):
     devices = jax.devices()
     if args.devices == "all":
         return devices
-    try:
-        n = int(args.devices)
-    except ValueError:
-        raise CliError(f"--devices {quote(args.devices)}: use all or a whole number") from None
+    n = _device_count(args.devices)
     if not 1 <= n <= len(devices):
         hint = (" (on a CPU: start with XLA_FLAGS=--xla_force_host_platform_device_count="
                 f"{n})") if devices[0].platform == "cpu" else ""
         raise CliError(f"--devices {n}: {len(devices)} device(s) available{hint}")
     return devices[:n]
+
+
+# The most devices --devices asks for (on a CPU each is a simulated host device).
+MAX_DEVICES = 1024
+
+
+def _device_count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise CliError(f"--devices {quote(text)}: use all or a whole number") from None
+    if not 1 <= n <= MAX_DEVICES:
+        raise CliError(f"--devices {n}: use all or a whole number from 1 to {MAX_DEVICES}")
+    return n
 
 
 def _start_runtime(args) -> None:
@@ -222,11 +233,7 @@ def _start_runtime(args) -> None:
             and not xla_bridge.backends_are_initialized()):
         wanted = os.cpu_count() or 1
         if args.devices != "all":
-            try:
-                wanted = max(1, int(args.devices))
-            except ValueError:
-                raise CliError(f"--devices {quote(args.devices)}: use all or a whole "
-                               "number") from None
+            wanted = _device_count(args.devices)
         os.environ["XLA_FLAGS"] = (f"{flags} --xla_force_host_platform_device_count="
                                    f"{wanted}").strip()
     if args.coordinator is not None:
