@@ -511,9 +511,12 @@ def _print_report(report, args) -> None:
     how = (f"chosen for --tolerance {integrator['tolerance_m']:g} m: largest error on the "
            f"pilot {integrator['pilot_error_m'] * 1e3:.3f} mm" if integrator["chosen"]
            else "given with --step")
+    # One chunk: the rate is the whole run's (no chunk after the first to time alone).
+    one_chunk = report["kicks_per_s"] == report["points"] / report["wall_time_s"]
     print(f"sweep {report['scenario']} ({report['model']}): {report['points']} kicks in "
           f"{report['wall_time_s']:.2f} s, step choice and compilation included "
-          f"({report['kicks_per_s']:,.0f} kicks/s once running; {report['devices']} "
+          f"({report['kicks_per_s']:,.0f} kicks/s "
+          f"{'overall' if one_chunk else 'once running'}; {report['devices']} "
           f"device(s), {report['processes']} process(es), {report['dtype']})")
     print(f"integrator  RK4, {integrator['step_s'] * 1e3:g} ms steps ({how})")
     if report["flight"]["outcomes"] == "whole":
