@@ -79,12 +79,12 @@ def _outcomes(params, scenario, model, integrator):
     params = np.asarray(params, dtype=float)
     n = params.shape[0]
     padded = np.concatenate([params, np.repeat(params[-1:], (-n) % EVALUATION_CHUNK, axis=0)])
-    parts = []
-    for i in range(0, padded.shape[0], EVALUATION_CHUNK):
-        out = _programs.call("outcomes", _outcome_chunk,
-                             jax.device_put(padded[i:i + EVALUATION_CHUNK]), scenario, model,
-                             integrator)
-        parts.append([np.asarray(a) for a in out])
+    # Every chunk dispatched before any is read back: XLA runs them while Python goes on.
+    outs = [_programs.call("outcomes", _outcome_chunk,
+                           jax.device_put(padded[i:i + EVALUATION_CHUNK]), scenario, model,
+                           integrator)
+            for i in range(0, padded.shape[0], EVALUATION_CHUNK)]
+    parts = [[np.asarray(a) for a in out] for out in outs]
     return tuple(np.concatenate(column)[:n] for column in zip(*parts, strict=True))
 
 
