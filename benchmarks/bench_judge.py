@@ -195,6 +195,23 @@ def decode_rate(clip: Path) -> float:
     return n / wall
 
 
+def judge_decoded(clip: Path) -> float:
+    """The judging thread alone: ``Judge.feed`` over a clip decoded beforehand (no decoding
+    threads beside it), CPU ms per instant of that thread."""
+    calib = load_calibration(clip / "calib.json")
+    sources = [FileSource(clip / f"{c.name}.mp4", c, k) for k, c in enumerate(calib.cameras)]
+    groups = list(synchronised(sources))
+    for s in sources:
+        s.close()
+    judge = Judge(calib)
+    judge.fitter.warm_up()
+    cpu0 = time.thread_time()
+    for group in groups:
+        judge.feed(group)
+    judge.finish()
+    return 1000.0 * (time.thread_time() - cpu0) / max(len(groups), 1)
+
+
 def score(truth: dict, decisions, fps: float) -> dict:
     goal_true = truth["goal"]
     margin = truth["margin_m"]
@@ -300,6 +317,10 @@ def main() -> int:
         rates = [decode_rate(first) for _ in range(3)]
         print(f"\ndecoding alone (PyAV, 2 x 1280x720 H.264, threads): "
               f"{statistics.median(rates):.0f} instants/s (median of 3)")
+        alone = [judge_decoded(first) for _ in range(3)]
+        print(f"judging thread alone on decoded frames ({first.name}): "
+              f"{statistics.median(alone):.2f} ms CPU per instant (median of 3; load average "
+              f"{os.getloadavg()[0]:.1f})")
         goal_clip = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
                           if r["group"] == "2cam-240" and r["verdict"] == "goal"), None)
         if goal_clip is not None:
