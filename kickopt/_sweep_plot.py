@@ -130,7 +130,10 @@ def plot_sweep(arrays: dict, path: str, title: str = "",
         ax.set_xlabel(axis_label(names[0]))
         ax.set_ylabel(axis_label(names[1]))
     if title:
-        ax.set_title(title, fontsize=10)
+        import textwrap
+
+        # Long titles (many fixed or noisy parameters) wrap rather than run off the figure.
+        ax.set_title(textwrap.fill(title, 100), fontsize=10)
     fig.tight_layout()
     atomic_savefig(fig, path)
     plt.close(fig)
@@ -153,7 +156,20 @@ def _goal_mouth(ax, arrays, meta, labels, colours, max_points: int = 20000):
     ax.add_patch(plt.Rectangle((-half + r, 0), 2 * (half - r), height - r, fill=False,
                                ls="--", color="gray"))
     ax.axhline(0, color="g", lw=1)
-    ax.set_aspect("equal", adjustable="datalim")
+    # The view: the goal and the middle 99 % of the crossings (after a post or a bounce a
+    # whole flight may cross the plane far from the goal); how many it leaves out is said.
+    if ok.size:
+        lo_x, hi_x = np.percentile(x[ok], [0.5, 99.5])
+        hi_z = np.percentile(z[ok], 99.5)
+        left, right = min(-half - 1.0, lo_x), max(half + 1.0, hi_x)
+        top = max(height + 1.0, hi_z)
+        ax.set_xlim(left, right)
+        ax.set_ylim(-0.1 * top, top)
+        inside = (x[ok] >= left) & (x[ok] <= right) & (z[ok] <= top)
+        if not inside.all():
+            ax.text(0.01, 0.01, f"{np.sum(~inside)} of {ok.size} crossings shown lie outside "
+                    "this view", transform=ax.transAxes, fontsize=7, color="0.3")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("crossing x (m)")
     ax.set_ylabel("crossing z (m)")
 
