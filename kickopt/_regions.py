@@ -102,11 +102,16 @@ def _region_margin(x, z, region):
     return jnp.min(jnp.stack([x - region[0], region[1] - x, z - region[2], region[3] - z]))
 
 
-def _adam_loop(u0, problem: SearchProblem, value_and_grad, steps, learning_rate, key):
-    # One Adam per start (vmapped), a cosine-decayed step, `steps` iterations in a fori_loop.
+def _adam(learning_rate, steps):
+    # Adam with a cosine-decayed step over `steps` iterations.
     import optax  # a fifth of a second to import: only when a region search runs
 
-    optimiser = optax.adam(optax.cosine_decay_schedule(learning_rate, steps, 0.05))
+    return optax.adam(optax.cosine_decay_schedule(learning_rate, steps, 0.05))
+
+
+def _adam_loop(u0, problem: SearchProblem, value_and_grad, steps, learning_rate, key):
+    # One Adam per start (vmapped), `steps` iterations in a fori_loop.
+    optimiser = _adam(learning_rate, steps)
     mask = problem.free.astype(u0.dtype)
 
     def body(i, carry):
@@ -198,10 +203,7 @@ def _robust_unjitted(starts, problem: SearchProblem, key):
         return (jax.scipy.special.logsumexp(values), aim_value, grad,
                 _margins(nominal.column(0), problem))
 
-    import optax  # a fifth of a second to import: only when a region search runs
-
-    optimiser = optax.adam(optax.cosine_decay_schedule(ROBUST_LEARNING_RATE, ROBUST_STEPS,
-                                                       0.05))
+    optimiser = _adam(ROBUST_LEARNING_RATE, ROBUST_STEPS)
     mask = problem.free.astype(u0.dtype)
     key, check_key = jax.random.split(key)
     check = jax.random.normal(check_key, (ROBUST_CHECK_SAMPLES, 5), u0.dtype)
