@@ -266,6 +266,8 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--only", default=None, help="only this group")
+    ap.add_argument("--no-methods", action="store_true",
+                    help="skip the LM against L-BFGS comparison (L-BFGS compiles for minutes)")
     args = ap.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="bench-judge-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -323,7 +325,7 @@ def main() -> int:
               f"{os.getloadavg()[0]:.1f})")
         goal_clip = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
                           if r["group"] == "2cam-240" and r["verdict"] == "goal"), None)
-        if goal_clip is not None:
+        if goal_clip is not None and not args.no_methods:
             print("track fit, same clip:", json.dumps(fit_methods(goal_clip)))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))

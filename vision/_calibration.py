@@ -16,6 +16,7 @@ names the key and its valid range.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -81,10 +82,13 @@ class Camera:
         """Image height, px."""
         return self.image_size[1]
 
-    @property
+    @functools.cached_property
     def centre_m(self) -> np.ndarray:
-        """The camera's optical centre in the pitch frame, m."""
-        return -self.R.T @ self.tvec
+        """The camera's optical centre in the pitch frame, m (computed once: the tracker
+        asks for it several times a frame; read-only)."""
+        centre = -self.R.T @ self.tvec
+        centre.setflags(write=False)
+        return centre
 
     @property
     def focal_px(self) -> float:

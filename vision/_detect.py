@@ -151,14 +151,12 @@ class BallDetector:
 
     def initialise(self, frames: list[Frame]) -> None:
         """Background from the per-pixel median of a few frames (a moving ball is removed)."""
-        ys = np.stack([f.y for f in frames])
-        planes = [np.median(ys, axis=0), np.median(np.stack([f.u for f in frames]), axis=0),
-                  np.median(np.stack([f.v for f in frames]), axis=0)]
+        planes = [pixel_median([f.y for f in frames]), pixel_median([f.u for f in frames]),
+                  pixel_median([f.v for f in frames])]
         self._bg = [p.astype(np.float32) for p in planes]
         if len(frames) >= 2:
-            diff = ys[1].astype(np.float32) - ys[0].astype(np.float32)
             # Robust noise of one frame: the MAD of a difference of two, over sqrt(2).
-            mad = float(np.median(np.abs(diff - np.median(diff))))
+            mad = difference_mad(frames[0].y, frames[1].y)
             self.noise_dn = max(1.4826 * mad / math.sqrt(2.0), 0.5)
         self.threshold = max(12.0, 5.0 * self.noise_dn)
         self.chroma_threshold = max(CHROMA_T, 3.0 * self.noise_dn)
@@ -172,11 +170,12 @@ class BallDetector:
         for k, plane in enumerate(self._bg):
             lo, hi = (row0, row1) if k == 0 else (h0, h1)
             self._bg8[k][lo:hi] = cv2.convertScaleAbs(plane[lo:hi])
-        u = self._bg8[1][h0:h1].astype(np.int16) - 128
-        v = self._bg8[2][h0:h1].astype(np.int16) - 128
         if self._sat8 is None:
             self._sat8 = np.zeros_like(self._bg8[1])
-        self._sat8[h0:h1] = np.clip(np.abs(u) + np.abs(v), 0, 255).astype(np.uint8)
+        # |U - 128| + |V - 128|, saturated at 255 (OpenCV's uint8 arithmetic does both).
+        grey = np.full_like(self._bg8[1][h0:h1], 128)
+        self._sat8[h0:h1] = cv2.add(cv2.absdiff(self._bg8[1][h0:h1], grey),
+                                    cv2.absdiff(self._bg8[2][h0:h1], grey))
         width, height = self.camera.width // s, self.camera.height // s
         if self._small8 is None:
             self._small8 = [np.zeros((height, width), np.uint8) for _ in range(3)]
@@ -551,6 +550,54 @@ class BallDetector:
                     clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
 
 
+def pixel_median(planes: list[np.ndarray]) -> np.ndarray:
+    """The per-pixel median of a few uint8 images, as ``np.median(np.stack(planes), axis=0)``
+    gives it (float32; the mean of the middle two for an even count).
+
+    A sorting network of element-wise minima and maxima (odd-even transposition: n passes)
+    in OpenCV's uint8 arithmetic: exact, and about 30 times faster than numpy's partition
+    over a stacked array (which made the background's first build a third of a short
+    clip's judging time: benchmarks/README.md).
+
+    Arguments:
+        planes: ``n >= 1`` images of one shape, uint8.
+
+    Returns:
+        The median image, float32.
+    """
+    v = [np.ascontiguousarray(p) for p in planes]
+    n = len(v)
+    for rnd in range(n):
+        for i in range(rnd % 2, n - 1, 2):
+            v[i], v[i + 1] = cv2.min(v[i], v[i + 1]), cv2.max(v[i], v[i + 1])
+    if n % 2:
+        return v[n // 2].astype(np.float32)
+    return 0.5 * (v[n // 2 - 1].astype(np.float32) + v[n // 2].astype(np.float32))
+
+
+def _kth_smallest(counts: np.ndarray, k: int) -> int:
+    # The k-th smallest (0-based) value of integers given by their histogram.
+    return int(np.searchsorted(np.cumsum(counts), k + 1))
+
+
+def difference_mad(a: np.ndarray, b: np.ndarray) -> float:
+    """The median absolute deviation of ``b - a`` (two uint8 images), exactly as
+    ``np.median(np.abs(d - np.median(d)))`` gives it, from histograms of the integer
+    differences (two partitions of a million floats cost tens of milliseconds).
+
+    Returns:
+        The MAD, grey levels.
+    """
+    d = b.astype(np.int16) - a.astype(np.int16)
+    n = d.size
+    counts = np.bincount((d + 255).ravel(), minlength=511)
+    # Twice the median: the sum of the middle two (or twice the middle one) order statistics.
+    twice = (_kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2) - 2 * 255)
+    dev = np.abs(2 * d.astype(np.int32) - twice)  # twice each absolute deviation, integers
+    counts = np.bincount(dev.ravel(), minlength=1021)
+    return 0.25 * (_kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2))
+
+
 def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
               gy0: int) -> bool:
     """Whether a blob is the background's ghost of a ball that has left (a ball at rest when
@@ -641,20 +688,29 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     Returns:
         ``(u, v, length, radius)`` or None when the fit fails.
     """
-    d = np.array([math.cos(angle), math.sin(angle)])
-    cx, cy = centre
+    d0, d1 = math.cos(angle), math.sin(angle)
+    # Work in the streak's frame (along, across), about the start: the same Gauss-Newton
+    # steps (a rotation leaves the normal equations' solution and the damping unchanged) in
+    # fewer array operations. numpy's per-call overhead is what this costs: the detector
+    # runs it for every precise measurement.
+    rel = np.asarray(points, np.float64) - np.asarray(centre, np.float64)
+    pa = rel[:, 0] * d0 + rel[:, 1] * d1
+    pb = rel[:, 1] * d0 - rel[:, 0] * d1
+    ca = cb = 0.0
     h = 0.5 * length
     r = radius
     # Outline pixel centres lie about half a pixel inside the edge.
     inward = inward_px
+    jac = np.empty((4, len(pa)))  # minus the Jacobian's rows: d e / d (ca, cb, h, r)
+    jac[3] = 1.0
+    # The radius prior and a little damping, on the normal equations' diagonal.
+    damping = np.diag([1e-6, 1e-6, 1e-6, 1e-6 + 1.0 / radius_sigma**2])
     for _ in range(iterations):
-        rel = points - np.array([cx, cy])
-        a = rel @ d
-        clamped = np.clip(a, -h, h)
-        q = rel - clamped[:, None] * d
-        dist = np.linalg.norm(q, axis=1) + 1e-9
+        a = pa - ca
+        b = pb - cb
+        qa = a - np.clip(a, -h, h)  # zero along the streak's middle, beyond it at its ends
+        dist = np.hypot(qa, b) + 1e-9
         e = dist - (r - inward)
-        n = q / dist[:, None]
         if robust == "asym":
             w = np.where(e > 0.0, 1.0, 0.08)
         else:
@@ -662,24 +718,22 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
             scale = 1.5
             u = e / (4.685 * scale)
             w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
-        beyond = np.abs(a) > h
-        jac = np.zeros((len(points), 4))
-        jac[:, 0] = -n[:, 0]
-        jac[:, 1] = -n[:, 1]
-        jac[:, 2] = np.where(beyond, -(n @ d) * np.sign(a), 0.0)
-        jac[:, 3] = -1.0
-        prior_j = np.array([[0.0, 0.0, 0.0, 1.0 / radius_sigma]])
-        prior_r = np.array([(r - radius) / radius_sigma])
-        jw = jac * w[:, None]
-        lhs = jac.T @ jw + prior_j.T @ prior_j + 1e-6 * np.eye(4)
-        rhs = jw.T @ e + prior_j.T @ prior_r
+        np.divide(qa, dist, out=jac[0])
+        np.divide(b, dist, out=jac[1])
+        np.multiply(jac[0], np.sign(a), out=jac[2])  # (zero where the point is beside it)
+        jw = jac * w
+        lhs = jw @ jac.T + damping
+        rhs = jw @ e
+        rhs[3] -= (r - radius) / radius_sigma**2
         try:
-            step = -np.linalg.solve(lhs, rhs)
+            step = np.linalg.solve(lhs, rhs)
         except np.linalg.LinAlgError:
             return None
-        cx, cy, h, r = cx + step[0], cy + step[1], max(h + step[2], 0.0), r + step[3]
-        if np.max(np.abs(step)) < 1e-3:
+        ca, cb, h, r = ca + step[0], cb + step[1], max(h + step[2], 0.0), r + step[3]
+        if np.abs(step).max() < 1e-3:  # (NaN propagates: such a fit fails below)
             break
+    cx = centre[0] + ca * d0 - cb * d1
+    cy = centre[1] + ca * d1 + cb * d0
     if not (np.isfinite(cx) and np.isfinite(cy) and r > 0.5):
         return None
     return cx, cy, 2.0 * h, r

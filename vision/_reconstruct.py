@@ -82,7 +82,10 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | N
     # First unweighted for the depths, then weighted by each ray's lateral error.
     a = projs.sum(axis=0)
     b = np.einsum("nij,nj->i", projs, origins)
-    if np.linalg.cond(a) > 1e10:
+    # Nearly parallel rays: a (symmetric, positive semi-definite) is ill-conditioned. Its
+    # condition number is the ratio of its extreme eigenvalues (cheaper than an SVD).
+    eig = np.linalg.eigvalsh(a)
+    if not eig[0] > 1e-10 * eig[-1]:
         return None
     point = np.linalg.solve(a, b)
     depth = np.maximum(np.einsum("ni,ni->n", point - origins, dirs), 0.1)

@@ -476,7 +476,7 @@ class Tracker:
         seen = [o.blobs[k].colour for o in track.observations[-12:] if k in o.blobs]
         if len(seen) < 4:
             return True
-        u, v = np.median(np.array(seen), axis=0)
+        u, v = _median(np.array([c[0] for c in seen])), _median(np.array([c[1] for c in seen]))
         return abs(blob.colour[0] - u) + abs(blob.colour[1] - v) < COLOUR_TOLERANCE
 
     def _reacquire(self, frames, blobs: dict[int, Blob], t: float):
