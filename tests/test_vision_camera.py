@@ -178,3 +178,40 @@ def test_triangulation_exact_and_from_size():
     single = point_from_size(cams[0], 0, blob(cams[0]), 0.11, 0.0)
     np.testing.assert_allclose(single.position_m, p, atol=1e-3)
     assert single.covariance.trace() > point.covariance.trace()
+
+
+def test_background_median_and_noise_match_numpy():
+    # The detector's exact shortcuts for its first background: the per-pixel median of a few
+    # frames (a sorting network) and the MAD of a frame difference (histograms), against
+    # numpy's own median, for odd and even counts and a noise level known in advance.
+    from vision._detect import difference_mad, pixel_median
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 4, 5):
+        planes = [rng.integers(0, 256, (31, 47), dtype=np.uint8) for _ in range(n)]
+        expected = np.median(np.stack(planes), axis=0)
+        np.testing.assert_array_equal(pixel_median(planes), expected)
+    a = rng.integers(40, 200, (360, 640), dtype=np.uint8)
+    b = np.clip(a + rng.normal(0.0, 20.0, a.shape).round(), 0, 255).astype(np.uint8)
+    d = b.astype(np.float64) - a
+    assert difference_mad(a, b) == np.median(np.abs(d - np.median(d)))
+    # Gaussian noise of 20 DN: its MAD is 20 x 0.6745 (to within the integers' rounding).
+    assert abs(difference_mad(a, b) - 20.0 * 0.6745) < 0.6
+
+
+def test_enclosing_fit_finds_a_known_streak():
+    # A disc of radius 9 px swept 14 px along 30 degrees: its outline's fit recovers the
+    # middle, the length and the radius whatever the start.
+    from vision._detect import enclosing_fit
+
+    angle, length, radius, centre = math.radians(30.0), 14.0, 9.0, np.array([60.2, 41.7])
+    d = np.array([math.cos(angle), math.sin(angle)])
+    n = np.array([-d[1], d[0]])
+    th = np.linspace(0.0, 2 * math.pi, 80, endpoint=False)
+    ends = np.where(np.cos(th)[:, None] >= 0, 0.5 * length, -0.5 * length) * d
+    pts = centre + ends + radius * (np.cos(th)[:, None] * d + np.sin(th)[:, None] * n)
+    for robust in ("asym", "tukey"):
+        u, v, fitted_length, r = enclosing_fit(pts, (59.0, 43.0), angle, 10.0, radius, 0.5,
+                                               robust=robust, iterations=12, inward_px=0.0)
+        assert math.hypot(u - centre[0], v - centre[1]) < 0.01
+        assert abs(fitted_length - length) < 0.02 and abs(r - radius) < 0.02

@@ -489,7 +489,7 @@ class BallDetector:
                        or (px_min <= x0 and x0 > 0) or (py_min <= y0 and y0 > 0)
                        or (px_max >= x1 - 1 and x1 < width) or (py_max >= y1 - 1 and y1 < height))
         box_mask = self.frame_mask[gy0:gy0 + filled.shape[0], gx0:gx0 + filled.shape[1]]
-        near = bool(np.any(box_mask[filled > 0]))
+        near = cv2.countNonZero(cv2.bitwise_and(box_mask, filled)) > 0
         contrast = float(cv2.mean(sc_box, mask=filled)[0]) * t_y / 64.0
         # A centroid's scatter: compression and noise leave about half a pixel whatever the
         # ball's size (the fits' residuals on rendered clips); blur and a ragged or
@@ -617,15 +617,13 @@ def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
     def full(plane):
         return cv2.resize(plane[half], (w, h), interpolation=cv2.INTER_NEAREST)
 
-    planes_f = (fy, full(frame.u), full(frame.v))
-    planes_b = (by_, full(bg8[1]), full(bg8[2]))
-
     def contrast(planes):
         d = [cv2.mean(p, mask=filled)[0] - cv2.mean(p, mask=ring)[0] for p in planes]
         return math.sqrt(sum(v * v for v in d))
 
-    in_bg = contrast(planes_b)
-    return in_bg > 20.0 and contrast(planes_f) < 0.35 * in_bg
+    in_bg = contrast((by_, full(bg8[1]), full(bg8[2])))
+    # (The frame's own contrast only matters where the background holds a ball-like blob.)
+    return in_bg > 20.0 and contrast((fy, full(frame.u), full(frame.v))) < 0.35 * in_bg
 
 
 def _sample(plane: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
