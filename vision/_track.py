@@ -123,7 +123,9 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     # c_j c_k W_i with c = (1, tau, tau^2/2).
     c = np.stack([np.ones_like(tau), tau, 0.5 * tau * tau], axis=1)  # (n, 3)
     cc = c[:, :, None] * c[:, None, :]
-    blocks = np.tensordot(cc, w, axes=([0], [0])).transpose(0, 2, 1, 3).reshape(9, 9)
+    n = len(points)
+    blocks = (cc.reshape(n, 9).T @ w.reshape(n, 9)).reshape(3, 3, 3, 3).transpose(0, 2, 1, 3) \
+        .reshape(9, 9)
     wp = np.matmul(w, pos[:, :, None])[:, :, 0]  # (n, 3)
     rhs = (c.T @ wp).reshape(9)
     info = blocks
@@ -417,6 +419,7 @@ class Tracker:
             found = self._reacquire(frames, blobs, t)
             if found is not None:
                 blobs, times = found
+        pair = None
         if len(blobs) == 2:
             pair = triangulate_blobs(self.cameras, blobs, t)
             if pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m):
@@ -425,9 +428,12 @@ class Tracker:
                 self.ray_rejects += 1
                 keep = min(blobs, key=lambda k: _ray_distance(self.cameras[k], blobs[k], p_pred))
                 blobs, times = {keep: blobs[keep]}, {keep: times[keep]}
-        # The prediction stands in for a lone camera's depth, loosely (a contact may have
-        # changed the motion since).
-        point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)))
+        if len(blobs) == 2:
+            point = pair  # (the pair's triangulation, done once)
+        else:
+            # The prediction stands in for a lone camera's depth, loosely (a contact may have
+            # changed the motion since).
+            point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)))
         if point is None or not self._plausible(point):
             self._miss(track, result)
             return
