@@ -248,14 +248,16 @@ class BallDetector:
         offsets = np.arange(-4.0, 4.01, 0.5)
         xs = (gx[:, None] + offsets[None, :] * normal[:, 0:1]).ravel()
         ys = (gy[:, None] + offsets[None, :] * normal[:, 1:2]).ravel()
-        xh, yh = xs / 2 - 0.25, ys / 2 - 0.25
         bg = self._bg8
         shape = (n, len(offsets))
-        fy, fu, fv = (_sample(frame.y, xs, ys).reshape(shape),
-                      _sample(frame.u, xh, yh).reshape(shape),
-                      _sample(frame.v, xh, yh).reshape(shape))
-        by, bu, bv = (_sample(bg[0], xs, ys).reshape(shape), _sample(bg[1], xh, yh).reshape(shape),
-                      _sample(bg[2], xh, yh).reshape(shape))
+        # The sampling maps, built once for the full-resolution planes and once for the
+        # half-resolution ones.
+        full = _maps(xs, ys)
+        half = _maps(xs / 2 - 0.25, ys / 2 - 0.25)
+        fy, fu, fv = (_remap(frame.y, full, shape), _remap(frame.u, half, shape),
+                      _remap(frame.v, half, shape))
+        by, bu, bv = (_remap(bg[0], full, shape), _remap(bg[1], half, shape),
+                      _remap(bg[2], half, shape))
         dy, du, dv = fy - by, fu - bu, fv - bv
         i_in = int(np.argmin(np.abs(offsets + 1.5)))
         i_out = int(np.argmin(np.abs(offsets - 2.5)))
@@ -316,13 +318,23 @@ class BallDetector:
         score = cv2.max(sy, sc)
         # Averaging over s x s pixels thins a small ball's contrast: a lower threshold here.
         mask = cv2.threshold(score, 38, 1, cv2.THRESH_BINARY)[1]
-        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        # The components inside the box that holds every foreground pixel (the same
+        # components): labelling the whole image costs milliseconds even when a few hundred
+        # pixels are set.
+        bx, by, bw, bh = cv2.boundingRect(mask)
+        if bw == 0 or bh == 0:
+            return []
+        count, _, stats, centroids = cv2.connectedComponentsWithStats(
+            mask[by:by + bh, bx:bx + bw], connectivity=8)
         if count <= 1:
             return []
+        centroids = centroids + (bx, by)
         areas = stats[1:, cv2.CC_STAT_AREA].astype(float) * s * s
         lo = 0.25 * math.pi * (0.6 * self.r_min) ** 2
         hi = math.pi * (1.6 * self.r_max) ** 2 * 6.0  # a long streak
-        order = np.argsort(-areas)
+        # Largest first; equal areas by their top row, then left column (OpenCV's label order
+        # depends on how its threads split the image).
+        order = np.lexsort((stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP], -areas))
         blobs = []
         for k in order:
             if not lo <= areas[k] <= hi:
@@ -588,13 +600,20 @@ def difference_mad(a: np.ndarray, b: np.ndarray) -> float:
     Returns:
         The MAD, grey levels.
     """
-    d = b.astype(np.int16) - a.astype(np.int16)
+    # b - a + 255 and, below, twice each absolute deviation: integers in uint16 images, whose
+    # histograms (one bin per integer; float32 counts, exact below 2^24 pixels) OpenCV takes
+    # in a millisecond.
+    d = cv2.subtract(cv2.add(b, 255, dtype=cv2.CV_16U), a, dtype=cv2.CV_16U)
     n = d.size
-    counts = np.bincount((d + 255).ravel(), minlength=511)
+
+    def histogram(img: np.ndarray, bins: int) -> np.ndarray:
+        return cv2.calcHist([img], [0], None, [bins], [0, bins]).ravel().astype(np.int64)
+
+    counts = histogram(d, 511)
     # Twice the median: the sum of the middle two (or twice the middle one) order statistics.
-    twice = (_kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2) - 2 * 255)
-    dev = np.abs(2 * d.astype(np.int32) - twice)  # twice each absolute deviation, integers
-    counts = np.bincount(dev.ravel(), minlength=1021)
+    twice = _kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2)
+    dev = cv2.absdiff(cv2.add(d, d), np.full_like(d, twice))
+    counts = histogram(dev, 1021)
     return 0.25 * (_kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2))
 
 
@@ -626,12 +645,15 @@ def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
     return in_bg > 20.0 and contrast((fy, full(frame.u), full(frame.v))) < 0.35 * in_bg
 
 
-def _sample(plane: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    # Bilinear samples of an image at sub-pixel points (clamped at the border).
-    mx = xs.astype(np.float32).reshape(1, -1)
-    my = ys.astype(np.float32).reshape(1, -1)
-    out = cv2.remap(plane, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(-1).astype(np.float32)
+def _maps(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # cv2.remap's maps of sub-pixel points (float32 rows).
+    return xs.astype(np.float32).reshape(1, -1), ys.astype(np.float32).reshape(1, -1)
+
+
+def _remap(plane: np.ndarray, maps: tuple[np.ndarray, np.ndarray], shape) -> np.ndarray:
+    # Bilinear samples of an image at the maps' points (clamped at the border), float32.
+    out = cv2.remap(plane, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(shape).astype(np.float32)
 
 
 def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: float):
@@ -706,7 +728,9 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     for _ in range(iterations):
         a = pa - ca
         b = pb - cb
-        qa = a - np.clip(a, -h, h)  # zero along the streak's middle, beyond it at its ends
+        # Zero along the streak's middle, beyond it at its ends (np.clip's own overhead is
+        # several times that of the two ufuncs).
+        qa = a - np.minimum(np.maximum(a, -h), h)
         dist = np.hypot(qa, b) + 1e-9
         e = dist - (r - inward)
         if robust == "asym":

@@ -17,6 +17,7 @@ ball that is not a goal can reach (outside the posts, over the bar, behind the n
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,6 +93,14 @@ class GoalFrame:
         """Height of the bar's top (where the roof net hangs), m."""
         return self.height_m + self.line_width_m
 
+    @functools.cached_property
+    def _centre_box(self) -> tuple[np.ndarray, np.ndarray]:
+        # The box the ball's centre is in when the whole ball is in the goal (the judge asks
+        # for depths several times a frame: built once).
+        r = self.ball_radius_m
+        return (np.array([-(self.outer_half_width_m - r), r, -np.inf]),
+                np.array([self.outer_half_width_m - r, self.depth_m - r, self.top_m - r]))
+
     def box_depth_m(self, positions_m) -> np.ndarray:
         """Signed depth of ball centres in the goal box (positive inside), m.
 
@@ -103,9 +112,7 @@ class GoalFrame:
             the box.
         """
         p = np.asarray(positions_m, float)
-        r = self.ball_radius_m
-        lo = np.array([-(self.outer_half_width_m - r), r, -np.inf])
-        hi = np.array([self.outer_half_width_m - r, self.depth_m - r, self.top_m - r])
+        lo, hi = self._centre_box
         below, above = lo - p, p - hi
         gap = np.maximum(below, above)
         inside = np.all(gap <= 0.0, axis=-1)
