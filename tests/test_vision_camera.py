@@ -184,11 +184,17 @@ def test_background_median_and_noise_match_numpy():
     # The detector's exact shortcuts for its first background: the per-pixel median of a few
     # frames (a sorting network) and the MAD of a frame difference (histograms), against
     # numpy's own median, for odd and even counts and a noise level known in advance.
+    import itertools
+
     from vision._detect import difference_mad, pixel_median
 
+    # The five-frame network: every order of five values (and ties, below).
+    for perm in itertools.permutations(range(5)):
+        assert pixel_median([np.full((1, 1), 10 * p, np.uint8) for p in perm])[0, 0] == 20
     rng = np.random.default_rng(3)
-    for n in (1, 2, 3, 4, 5):
-        planes = [rng.integers(0, 256, (31, 47), dtype=np.uint8) for _ in range(n)]
+    for n in (1, 2, 3, 4, 5, 5):
+        planes = [rng.integers(0, 256 if n < 5 else 4, (31, 47), dtype=np.uint8)
+                  for _ in range(n)]
         expected = np.median(np.stack(planes), axis=0)
         np.testing.assert_array_equal(pixel_median(planes), expected)
     a = rng.integers(40, 200, (360, 640), dtype=np.uint8)

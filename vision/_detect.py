@@ -153,7 +153,7 @@ class BallDetector:
         """Background from the per-pixel median of a few frames (a moving ball is removed)."""
         planes = [pixel_median([f.y for f in frames]), pixel_median([f.u for f in frames]),
                   pixel_median([f.v for f in frames])]
-        self._bg = [p.astype(np.float32) for p in planes]
+        self._bg = [p.astype(np.float32, copy=False) for p in planes]
         if len(frames) >= 2:
             # Robust noise of one frame: the MAD of a difference of two, over sqrt(2).
             mad = difference_mad(frames[0].y, frames[1].y)
@@ -566,8 +566,9 @@ def pixel_median(planes: list[np.ndarray]) -> np.ndarray:
     """The per-pixel median of a few uint8 images, as ``np.median(np.stack(planes), axis=0)``
     gives it (float32; the mean of the middle two for an even count).
 
-    A sorting network of element-wise minima and maxima (odd-even transposition: n passes)
-    in OpenCV's uint8 arithmetic: exact, and about 30 times faster than numpy's partition
+    A sorting network of element-wise minima and maxima (odd-even transposition: n passes;
+    for five, a median network) in OpenCV's uint8 arithmetic: exact, and over 10 times
+    faster than numpy's partition
     over a stacked array (which made the background's first build a third of a short
     clip's judging time: benchmarks/README.md).
 
@@ -579,6 +580,16 @@ def pixel_median(planes: list[np.ndarray]) -> np.ndarray:
     """
     v = [np.ascontiguousarray(p) for p in planes]
     n = len(v)
+    if n == 5:
+        # Five frames (what the judge takes): Devillard's median-of-5 network, only the
+        # minima and maxima that reach the middle value (10 operations, not 20).
+        p0, p1 = cv2.min(v[0], v[1]), cv2.max(v[0], v[1])
+        p3, p4 = cv2.min(v[3], v[4]), cv2.max(v[3], v[4])
+        p3 = cv2.max(p0, p3)
+        p1 = cv2.min(p1, p4)
+        p1, p2 = cv2.min(p1, v[2]), cv2.max(p1, v[2])
+        p2 = cv2.min(p2, p3)
+        return cv2.max(p1, p2).astype(np.float32)
     for rnd in range(n):
         for i in range(rnd % 2, n - 1, 2):
             v[i], v[i + 1] = cv2.min(v[i], v[i + 1]), cv2.max(v[i], v[i + 1])
