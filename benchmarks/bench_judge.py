@@ -195,9 +195,10 @@ def decode_rate(clip: Path) -> float:
     return n / wall
 
 
-def judge_decoded(clip: Path) -> float:
+def judge_decoded(clip: Path) -> tuple[float, float]:
     """The judging thread alone: ``Judge.feed`` over a clip decoded beforehand (no decoding
-    threads beside it), CPU ms per instant of that thread."""
+    threads beside it), CPU ms per instant of that thread: over the whole clip, and after
+    its first 0.5 s (the backgrounds built and blended, as a long live stream runs)."""
     calib = load_calibration(clip / "calib.json")
     sources = [FileSource(clip / f"{c.name}.mp4", c, k) for k, c in enumerate(calib.cameras)]
     groups = list(synchronised(sources))
@@ -205,11 +206,18 @@ def judge_decoded(clip: Path) -> float:
         s.close()
     judge = Judge(calib)
     judge.fitter.warm_up()
+    settle = int(0.5 * calib.cameras[0].fps)
     cpu0 = time.thread_time()
-    for group in groups:
+    cpu_settled = math.nan
+    for k, group in enumerate(groups):
         judge.feed(group)
+        if k + 1 == settle:
+            cpu_settled = time.thread_time()
     judge.finish()
-    return 1000.0 * (time.thread_time() - cpu0) / max(len(groups), 1)
+    cpu1 = time.thread_time()
+    whole = 1000.0 * (cpu1 - cpu0) / max(len(groups), 1)
+    steady = 1000.0 * (cpu1 - cpu_settled) / max(len(groups) - settle, 1)
+    return whole, steady
 
 
 def score(truth: dict, decisions, fps: float) -> dict:
@@ -266,6 +274,10 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--only", default=None, help="only this group")
+    ap.add_argument("--alone", action="store_true",
+                    help="only the judging thread alone on each clip's decoded frames (CPU ms "
+                         "per instant, whole clip and after its first 0.5 s): for comparing "
+                         "two versions of vision on the same kept clips")
     ap.add_argument("--no-methods", action="store_true",
                     help="skip the LM against L-BFGS comparison (L-BFGS compiles for minutes)")
     args = ap.parse_args()
@@ -285,6 +297,14 @@ def main() -> int:
             continue
         if not (clip / "truth.json").exists():
             render_scene(scene, clip)
+        if args.alone:
+            whole, steady = judge_decoded(clip)
+            rows.append({"group": group, "scene": scene.name, "alone_ms": whole,
+                         "alone_steady_ms": steady, "load": os.getloadavg()[0]})
+            print(f"{group:10s} {scene.name:28s} judging thread alone {whole:.2f} ms CPU per "
+                  f"instant, {steady:.2f} ms after 0.5 s (load {os.getloadavg()[0]:.1f})",
+                  flush=True)
+            continue
         truth = json.loads((clip / "truth.json").read_text())
         decisions, instants, wall, judge = judge_clip(clip)
         row = {"group": group, "family": family, "seed": seed, "scene": scene.name,
@@ -311,6 +331,16 @@ def main() -> int:
               f"lat {row.get('latency_frames', '')} "
               f"{row['instants_per_s']:6.1f} inst/s cpu {row['cpu_ms_per_instant']:.2f} ms",
               flush=True)
+    if args.alone:
+        for group in dict.fromkeys(r["group"] for r in rows):
+            rs = [r for r in rows if r["group"] == group]
+            print(f"{group}: judging thread alone, median over {len(rs)} clips: "
+                  f"{np.median([r['alone_ms'] for r in rs]):.2f} ms CPU per instant, "
+                  f"{np.median([r['alone_steady_ms'] for r in rs]):.2f} ms after the first "
+                  f"0.5 s (load average {np.median([r['load'] for r in rs]):.1f})")
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1))
+        return 0
     report(rows)
     # Decoding alone on the first full-size two-camera clip: the floor of the pipeline.
     first = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
@@ -321,8 +351,9 @@ def main() -> int:
               f"{statistics.median(rates):.0f} instants/s (median of 3)")
         alone = [judge_decoded(first) for _ in range(3)]
         print(f"judging thread alone on decoded frames ({first.name}): "
-              f"{statistics.median(alone):.2f} ms CPU per instant (median of 3; load average "
-              f"{os.getloadavg()[0]:.1f})")
+              f"{statistics.median(a[0] for a in alone):.2f} ms CPU per instant, "
+              f"{statistics.median(a[1] for a in alone):.2f} ms after the first 0.5 s "
+              f"(medians of 3; load average {os.getloadavg()[0]:.1f})")
         goal_clip = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
                           if r["group"] == "2cam-240" and r["verdict"] == "goal"), None)
         if goal_clip is not None and not args.no_methods:
