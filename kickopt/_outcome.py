@@ -180,10 +180,12 @@ def wall_clearance(position_m: Float[Array, 3], wall: Wall, radius_m) -> Float[A
 def classify_flight(sol, scenario: Scenario) -> Int[Array, ""]:
     """The :class:`Outcome` of a whole flight (a :class:`kickopt.Solution` with contacts).
 
-    In order: the wall met (blocked); the whole ball behind the line inside the goal at any
-    time, in off the frame or the ground included (goal); the frame met (woodwork); the
-    side netting met from outside, or the whole ball over the line beside the goal (wide);
-    over it, above the bar (over); else never wholly over the line (short).
+    In order: the wall met before any woodwork (blocked); the whole ball behind the line
+    inside the goal at any time, in off the frame or the ground included (goal); the frame
+    met (woodwork: a ball off the post or the bar that comes back into the wall's back, which
+    ends its flight, hit the woodwork first); the side netting met from outside, or the whole
+    ball over the line beside the goal (wide); over it, above the bar (over); else never
+    wholly over the line (short).
 
     Arguments:
         sol: the integrator's solution, integrated with the scenario's world.
@@ -193,8 +195,10 @@ def classify_flight(sol, scenario: Scenario) -> Int[Array, ""]:
         Integer outcome code.
     """
     surfaces = sol.contact_surface
-    blocked = jnp.any(surfaces == WALL)
     woodwork = jnp.any((surfaces >= RIGHT_POST) & (surfaces <= BAR))
+    # The wall stops the ball (kickopt._world), so it is the flight's last contact: any
+    # woodwork met came before it.
+    blocked = jnp.any(surfaces == WALL) & ~woodwork
     side_netting = jnp.any(surfaces == SIDE_NETTING)
     out = sol.decision == OUT
     line = jnp.where(out, sol.line_state[:3], 0.0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import kickopt as ko
-from kickopt._world import GROUND, WALL
+from kickopt._world import BAR, GROUND, WALL
 
 # The kicks a user reported (issue "Law 10 on the whole flight").
 SKID_PENALTY = (25.0, 1.0, 5.0, 0.0)
@@ -52,6 +52,19 @@ def test_a_blocked_free_kick_reports_nothing_beyond_the_wall():
     samples = np.asarray(flight.solution.samples)[np.isfinite(t)]
     assert np.all(ahead(samples) <= -0.11 + 1e-6)
     assert float(flight.wall_clearance_m) < 0.0
+
+
+def test_a_ball_off_the_bar_into_the_back_of_the_wall_hit_the_woodwork():
+    # Off the underside of the bar, down onto the grass and back out into the wall's back
+    # (a kick found in a free-kick sweep): its outcome is the woodwork it met first, not the
+    # wall that stopped it afterwards.
+    flight = ko.simulate(ko.Kick.from_cli_units(27.82466, 15.81108, -5.60050, -9.28327),
+                         ko.free_kick())
+    surfaces = [int(s) for s in np.asarray(flight.contact_surface) if s >= 0]
+    assert surfaces[0] == BAR and surfaces[-1] == WALL
+    times = np.asarray(flight.contact_t_s)[: len(surfaces)]
+    assert np.all(np.diff(times) > 0.0)
+    assert ko.Outcome(int(flight.outcome)) is ko.Outcome.WOODWORK
 
 
 def _scenarios():
