@@ -8,7 +8,8 @@ ball that never reaches it, up to where the flight ends), so the differentiated 
 one step-rounded second after that: its steps are the forward solve's own, and its tangents
 are not carried through the rest of ``t_max``. Tolerances are found on the outcome itself,
 not on the linearisation: a bracketing scan outwards along each parameter, then bisection
-on the first change of outcome, all lanes in one vmapped program.
+on the first change of outcome, all lanes in one vmapped program, judged on whole flights
+at :func:`search_integrator`'s 100 ms steps (solve's tolerance scans use the same).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _programs
+from ._evaluate import EVALUATION_STEP_S
 from ._flight import default_model, simulate_unjitted
 from ._integrate import RK4, AbstractIntegrator
 from ._kick import Kick
@@ -70,7 +72,7 @@ def _outputs(flight):
 def _jacobian_unjitted(user_values, kick, model, scenario, integrator, names):
     def f(v):
         k, m = apply(kick, model, names, v)
-        out = _outputs(simulate_unjitted(k, scenario, m, integrator, whole_flight=False))
+        out = _outputs(simulate_unjitted(k, scenario, m, integrator))
         return out, out
 
     return jax.jacfwd(f, has_aux=True)(user_values)
@@ -88,10 +90,11 @@ def _run(name, unjitted, jitted, *args):
 
 
 def _flight(kick, scenario, model, integrator):
-    # The flight the Jacobian differentiates and the tolerances scan: contact-free (README,
-    # "Whole and contact-free flights"), so that its outcome is theirs.
+    # The whole flight (bounces, frame, net, wall: README, "Whole and contact-free flights"),
+    # the one the Jacobian differentiates and the tolerances scan, so that its outcome is
+    # theirs and simulate's.
     return _run("sensitivity-flight", simulate_unjitted, _simulate_jitted, kick, scenario,
-                model, integrator, False, False)
+                model, integrator)
 
 
 _simulate_jitted = eqx.filter_jit(simulate_unjitted)
@@ -146,6 +149,28 @@ def jacobian(
     return np.asarray(out), np.asarray(jac)
 
 
+def search_integrator(integrator: AbstractIntegrator) -> RK4:
+    """The RK4 the tolerance search judges its flights with.
+
+    Whole flights at 10 ms steps cost 5-14 ms each on this machine's CPU (every contact
+    looked for at every step) and the search runs some 3000 of them: 30 s, against 3 s at
+    100 ms steps (kickopt._evaluate.EVALUATION_STEP_S). Measured against the search at 2.5
+    and 5 ms steps (which agree to 1e-6), on the test kicks of tests/test_sensitivity.py:
+    the tolerances found at 100 ms are within 1.9e-4 of their unit (degrees, m/s, rev/s),
+    those at 10 ms within 2.5e-3 (the bar's boundary in elevation); whole-flight outcomes of
+    2048 random free kicks at 100 ms differ from 5 ms steps' for 2 (benchmarks/README.md,
+    "Sweeps, sensitivity and model fit").
+
+    Arguments:
+        integrator: the integrator the Jacobian uses.
+
+    Returns:
+        RK4 at 100 ms steps (or the given RK4's own, where longer) to the same ``t_max_s``.
+    """
+    step = max(EVALUATION_STEP_S, integrator.step_s if isinstance(integrator, RK4) else 0.0)
+    return RK4(step_s=step, t_max_s=integrator.t_max_s)
+
+
 def _tolerance_search_unjitted(user_values, spans, lo, hi, kick, model, scenario, integrator,
                                names):
     """Brackets, then bisects, the first change of outcome along each parameter, down and up.
@@ -159,7 +184,7 @@ def _tolerance_search_unjitted(user_values, spans, lo, hi, kick, model, scenario
 
     def outcome(v):
         k, m = apply(kick, model, names, v)
-        return simulate_unjitted(k, scenario, m, integrator, whole_flight=False).outcome
+        return simulate_unjitted(k, scenario, m, integrator).outcome
 
     base = outcome(user_values)
     axis = jnp.repeat(jnp.eye(p, dtype=user_values.dtype), 2, axis=0)
@@ -211,9 +236,10 @@ def tolerances(
     """How far each parameter alone may move, down and up, before the outcome changes.
 
     A scan of up to :data:`SCAN_POINTS` points outwards along each parameter (spaced
-    quadratically, densest at the kick) brackets the first change of outcome, and
-    :data:`BISECTIONS` bisections locate it (to ``span / SCAN_POINTS^2 / 2^30``). A band of
-    another outcome thinner than the scan's spacing there can be stepped over.
+    quadratically, densest at the kick) brackets the first change of the whole flight's
+    outcome, and :data:`BISECTIONS` bisections locate it (to ``span / SCAN_POINTS^2 /
+    2^30``), the flights integrated by :func:`search_integrator`. A band of another outcome
+    thinner than the scan's spacing there can be stepped over.
 
     Arguments:
         kick, scenario, model, integrator, names: as for :func:`jacobian`.
@@ -231,6 +257,7 @@ def tolerances(
     names = tuple(default_parameters(model) if names is None else names)
     check_names(names, model)
     spans = {**TOLERANCE_SPAN, **(spans or {})}
+    integrator = search_integrator(integrator)
     kick = Kick(*(jnp.asarray(v, dtype=float) for v in kick))
     values = np.asarray(parameter_values(kick, model, names), float)
     arr = lambda v: jax.device_put(np.asarray(v, float))  # noqa: E731

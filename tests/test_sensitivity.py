@@ -11,6 +11,7 @@ import pytest
 import kickopt as ko
 from kickopt import _sensitivity
 from kickopt._cli import main
+from kickopt._world import GROUND
 
 SCENARIO = ko.free_kick()
 VALUES = {"speed": 25.0, "elevation": 17.0, "azimuth": -10.0, "sidespin": -4.0, "topspin": 0.0,
@@ -25,8 +26,8 @@ def _no_user_cache(monkeypatch):
     monkeypatch.setenv("KICKOPT_NO_CACHE", "1")
 
 
-def _flight(values):
-    """The contact-free flight (what sensitivities differentiate: README, "Whole and
+def _flight(values, integrator=None):
+    """The whole flight (what sensitivities differentiate and judge: README, "Whole and
     contact-free flights") of the kick and model the values describe, built directly."""
     v = values
     kick = ko.Kick.from_cli_units(v["speed"], v["elevation"], v["azimuth"], v["sidespin"],
@@ -37,7 +38,10 @@ def _flight(values):
                              wind_mps=(v["wind_x"], v["wind_y"], 0.0),
                              spin_decay_s=v["spin_decay"])
     kick = ko.Kick(*(jnp.asarray(v, float) for v in kick))
-    return eqx.filter_jit(ko.simulate_unjitted)(kick, SCENARIO, model, ko.RK4(), False, False)
+    return _simulate(kick, SCENARIO, model, ko.RK4() if integrator is None else integrator)
+
+
+_simulate = eqx.filter_jit(ko.simulate_unjitted)
 
 
 def _outputs(flight):
@@ -45,34 +49,55 @@ def _outputs(flight):
                      float(flight.crossing_t_s), float(flight.margin_m)])
 
 
-def test_jacobian_matches_central_differences_and_tolerances_the_outcome():
-    base = _flight(VALUES)
+# A free kick that bounces 2.2 m short of the line and goes in: a goal of the whole flight,
+# `short` for a contact-free one.
+BOUNCE_IN = {**VALUES, "speed": 26.92, "elevation": 8.57, "azimuth": -12.37, "sidespin": -11.82}
+
+
+@pytest.mark.parametrize("values", [VALUES, BOUNCE_IN], ids=["clean", "bounce-in"])
+def test_jacobian_matches_central_differences_and_tolerances_the_outcome(values):
+    base = _flight(values)
     assert int(base.outcome) == ko.Outcome.GOAL
-    kick = ko.Kick.from_cli_units(25.0, 17.0, -10.0, -4.0, 0.0)
+    bounces = int(np.sum(np.asarray(base.contact_surface) == GROUND))
+    assert bounces == (values is BOUNCE_IN)
+    if bounces:
+        assert float(base.contact_t_s[0]) < float(base.crossing_t_s)
+    kick = ko.Kick.from_cli_units(*(values[n] for n in ("speed", "elevation", "azimuth",
+                                                         "sidespin", "topspin")))
     outputs, jac = _sensitivity.jacobian(kick, SCENARIO)
     np.testing.assert_allclose(outputs, _outputs(base), rtol=1e-12)
     names = _sensitivity.default_parameters(ko.default_model(SCENARIO))
     assert tuple(names) == tuple(VALUES)
     for j, name in enumerate(names):
-        h = 1e-4 * max(1.0, abs(VALUES[name]))
-        up = _outputs(_flight({**VALUES, name: VALUES[name] + h}))
-        down = _outputs(_flight({**VALUES, name: VALUES[name] - h}))
+        h = 1e-4 * max(1.0, abs(values[name]))
+        up = _outputs(_flight({**values, name: values[name] + h}))
+        down = _outputs(_flight({**values, name: values[name] - h}))
         fd = (up - down) / (2 * h)
         np.testing.assert_allclose(jac[:, j], fd, rtol=1e-5, atol=1e-9, err_msg=name)
 
     tolerances = _sensitivity.tolerances(kick, SCENARIO)
+    search = _sensitivity.search_integrator(ko.RK4())
+    assert search.step_s == 0.1
     for name in ("speed", "azimuth", "sidespin"):
         for side, sign in (("minus", -1.0), ("plus", 1.0)):
             tol = tolerances[name][side]
             if tol is None:
                 continue
             # Just inside the tolerance the kick still scores; just outside it does not,
-            # and becomes what the tolerance says.
-            inside = _flight({**VALUES, name: VALUES[name] + sign * (tol - 1e-6)})
-            outside = _flight({**VALUES, name: VALUES[name] + sign * (tol + 1e-6)})
-            assert int(inside.outcome) == ko.Outcome.GOAL, (name, side)
-            assert ko.Outcome(int(outside.outcome)).label == tolerances[name][f"{side}_outcome"]
-    assert tolerances["speed"]["minus"] is not None
+            # and becomes what the tolerance says: exactly for the flights the search judged
+            # (100 ms steps), and within 0.005 of the parameter's unit for the Jacobian's
+            # 10 ms steps (measured: up to 0.0023 deg on the bar).
+            for integrator, delta in ((search, 1e-6), (ko.RK4(), 5e-3)):
+                at = {"inside": tol - delta, "outside": tol + delta}
+                flights = {k: _flight({**values, name: values[name] + sign * d}, integrator)
+                           for k, d in at.items()}
+                assert int(flights["inside"].outcome) == ko.Outcome.GOAL, (name, side)
+                label = ko.Outcome(int(flights["outside"].outcome)).label
+                assert label == tolerances[name][f"{side}_outcome"], (name, side)
+    # 0.51 m/s faster the clean kick meets the bar (slower, it bounces in); the bounce-in
+    # meets the post at 6.7 deg less azimuth.
+    name, side = ("speed", "plus") if values is VALUES else ("azimuth", "minus")
+    assert tolerances[name][f"{side}_outcome"] == "woodwork"
 
 
 def test_cli_json_contract(capsys):
