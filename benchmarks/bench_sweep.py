@@ -402,8 +402,13 @@ def section_sensitivity(args, report):
     integrator = _sensitivity.truncated(ko.RK4(), float(flight.crossing_t_s))
     v = jax.device_put(np.asarray(parameter_values(kick, model, names)))
 
+    # The whole flight compiled as the Jacobian is (ko.simulate's own program compiles with
+    # LLVM's optimisations off, for a single call's compile time).
+    rk4 = ko.RK4()
+
     def forward():
-        return ko.simulate(kick, scenario, model).margin_m.block_until_ready()
+        flight = _sensitivity._simulate_jitted(kick, scenario, model, rk4)
+        return flight.margin_m.block_until_ready()
 
     def jac():
         return jax.block_until_ready(
@@ -417,7 +422,7 @@ def section_sensitivity(args, report):
             fn()
             times[name].append(time.perf_counter() - t)
     f, j = statistics.median(times["forward"]), statistics.median(times["jacobian"])
-    print(f"forward solve (kickopt.simulate, RK4 10 ms, t_max 5 s): {f * 1e3:.3f} ms; Jacobian "
+    print(f"forward solve (the whole flight, RK4 10 ms, t_max 5 s): {f * 1e3:.3f} ms; Jacobian "
           f"of 4 outputs in {len(names)} parameters (jacfwd, the flight cut {integrator.t_max_s}"
           f" s after launch): {j * 1e3:.3f} ms -> {j / f:.2f}x")
     report["sensitivity"] = {"forward_s": f, "jacobian_s": j, "ratio": j / f}
