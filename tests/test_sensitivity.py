@@ -122,3 +122,6 @@ def test_cli_json_contract(capsys):
     code = main(["sensitivity", *KICK_ARGS, "--parameters", "speed,bogus"])
     _, err = capsys.readouterr()
     assert code == 2 and "bogus" in err and len(err.strip().splitlines()) == 1
+    code = main(["sensitivity", "--scenario", "free-kick", "--solve", "bogus"])
+    _, err = capsys.readouterr()
+    assert code == 2 and "--solve 'bogus'" in err and len(err.strip().splitlines()) == 1

@@ -91,7 +91,8 @@ def _solve(args, scenario, model, values):
     try:
         target = resolve_target(args.solve, scenario, 0.05, args.side)
     except ValueError as exc:
-        raise CliError(str(exc)) from None
+        # The target's own message names kickopt solve's flag.
+        raise CliError(str(exc).replace("--target", "--solve", 1)) from None
     fixed = Kick.from_cli_units(values["speed"], values["elevation"], values["azimuth"],
                                 values["sidespin"], values["topspin"])
     # As `kickopt solve --target` would answer (a region: the most likely goal in it; a point:
