@@ -221,3 +221,19 @@ def test_enclosing_fit_finds_a_known_streak():
                                                robust=robust, iterations=12, inward_px=0.0)
         assert math.hypot(u - centre[0], v - centre[1]) < 0.01
         assert abs(fitted_length - length) < 0.02 and abs(r - radius) < 0.02
+
+
+def test_small_solves_match_numpy():
+    # vision._linalg: LAPACK's dgesv without numpy's per-call overhead, against numpy's
+    # solve and inverse, and a singular matrix refused as numpy refuses it.
+    from vision._linalg import inv, solve
+
+    rng = np.random.default_rng(5)
+    for n in (3, 4, 9):
+        a = rng.normal(size=(n, 3 * n))
+        m = a @ a.T + 1e-3 * np.eye(n)
+        b = rng.normal(size=n)
+        np.testing.assert_allclose(solve(m, b), np.linalg.solve(m, b), rtol=1e-12)
+        np.testing.assert_allclose(inv(m) @ m, np.eye(n), atol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError):
+        solve(np.zeros((3, 3)), np.ones(3))

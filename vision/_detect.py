@@ -21,6 +21,7 @@ import numpy as np
 from ._calibration import Camera
 from ._camera import apparent_radius_px, project
 from ._goal import GoalFrame
+from ._linalg import solve
 from ._video import Frame
 
 # The second threshold of a blob, relative to its own 90th-percentile strength: it trims the
@@ -393,8 +394,12 @@ class BallDetector:
         # Shadows: darker, with little change of colour beyond the loss of saturation that
         # darkening brings (the grass's own chroma shrinks with its brightness).
         dark = cv2.subtract(by, y)
-        rows, cols = np.nonzero(dark > 0.5 * t_y)
-        if len(rows):
+        # (The pixels darker by more than half the threshold, in raster order as np.nonzero
+        # gives them: OpenCV floors a uint8 threshold, so "> 0.5 t_y" is the same test.)
+        found = cv2.findNonZero(cv2.threshold(dark, 0.5 * t_y, 1, cv2.THRESH_BINARY)[1])
+        if found is not None:
+            found = found.reshape(-1, 2)  # (x, y) rows (OpenCV 4 adds a middle axis)
+            cols, rows = found[:, 0], found[:, 1]
             yv = y[rows, cols].astype(np.float32)
             bv_ = by[rows, cols].astype(np.float32)
             ratio = (yv + 1.0) / (bv_ + 1.0)
@@ -759,7 +764,7 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         rhs = jw @ e
         rhs[3] -= (r - radius) / radius_sigma**2
         try:
-            step = np.linalg.solve(lhs, rhs)
+            step = solve(lhs, rhs)
         except np.linalg.LinAlgError:
             return None
         ca, cb, h, r = ca + step[0], cb + step[1], max(h + step[2], 0.0), r + step[3]

@@ -18,6 +18,7 @@ import numpy as np
 from ._calibration import Camera
 from ._camera import pixel_rays
 from ._detect import Blob
+from ._linalg import inv, solve
 
 # The blob radius's relative error: compression and blur make it a few per cent.
 RADIUS_RELATIVE_SIGMA = 0.04
@@ -47,7 +48,7 @@ class Point3:
         """The inverse covariance (computed once)."""
         info = self.__dict__.get("_information")
         if info is None:
-            info = np.linalg.inv(self.covariance + 1e-10 * np.eye(3))
+            info = inv(self.covariance + 1e-10 * np.eye(3))
             self.__dict__["_information"] = info
         return info
 
@@ -87,15 +88,15 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | N
     eig = np.linalg.eigvalsh(a)
     if not eig[0] > 1e-10 * eig[-1]:
         return None
-    point = np.linalg.solve(a, b)
+    point = solve(a, b)
     depth = np.maximum(np.einsum("ni,ni->n", point - origins, dirs), 0.1)
     sigma = np.array([blobs[k].sigma_px / cameras[k].focal_px for k in keys]) * depth
     w = 1.0 / np.maximum(sigma, 1e-5) ** 2
     a = np.einsum("n,nij->ij", w, projs)
     b = np.einsum("n,nij,nj->i", w, projs, origins)
-    point = np.linalg.solve(a, b)
+    point = solve(a, b)
     gaps = np.linalg.norm(np.einsum("nij,nj->ni", projs, point - origins), axis=1)
-    return Point3(t_s, point, np.linalg.inv(a), tuple(sorted(keys)), float(gaps.max()),
+    return Point3(t_s, point, inv(a), tuple(sorted(keys)), float(gaps.max()),
                   float(np.sqrt(np.sum(sigma**2))))
 
 
@@ -147,9 +148,9 @@ def point_with_prior(camera: Camera, camera_index: int, blob: Blob, prior_m: np.
     sigma = blob.sigma_px * depth / camera.focal_px
     proj = np.eye(3) - np.outer(d, d)
     info_ray = proj / max(sigma, 1e-5) ** 2
-    info_prior = np.linalg.inv(prior_covariance + 1e-12 * np.eye(3))
+    info_prior = inv(prior_covariance + 1e-12 * np.eye(3))
     info = info_ray + info_prior
-    covariance = np.linalg.inv(info)
+    covariance = inv(info)
     point = covariance @ (info_ray @ o + info_prior @ prior_m)
     return Point3(t_s, point, covariance, (camera_index,))
 

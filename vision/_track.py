@@ -29,6 +29,7 @@ from ._calibration import Camera
 from ._camera import depth_m, project
 from ._detect import BallDetector, Blob
 from ._goal import GoalFrame
+from ._linalg import inv, solve
 from ._reconstruct import Point3, point_from_size, point_with_prior, triangulate_blobs
 from ._video import Frame
 
@@ -134,7 +135,7 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     if len(points) == 1:
         # One point: no velocity yet (a broad prior of the fastest kick).
         info[3:6, 3:6] += np.eye(3) / MAX_SPEED_MPS**2
-    covariance = np.linalg.inv(info + 1e-12 * np.eye(9))
+    covariance = inv(info + 1e-12 * np.eye(9))
     theta = covariance @ rhs
     return Kinematics(t_ref, theta[:3], theta[3:6], theta[6:], covariance, on_ground)
 
@@ -199,7 +200,7 @@ def best_split(points: list[Point3], radius_m: float, min_side: int = 4) \
         info[6:, 6:] += np.diag(1.0 / sig**2)
         b = b.copy()
         b[6:] += prior / sig**2
-        theta = np.linalg.solve(info + 1e-12 * np.eye(9), b)
+        theta = solve(info + 1e-12 * np.eye(9), b)
         return float(cp[hi] - cp[lo] + np.sum(prior**2 / sig**2) - b @ theta)
 
     whole = chi2(0, n)
@@ -439,7 +440,7 @@ class Tracker:
             return
         innovation = point.position_m - p_pred
         s = cov_pred + point.covariance + (0.003**2) * np.eye(3)
-        chi2 = float(innovation @ np.linalg.solve(s, innovation))
+        chi2 = float(innovation @ solve(s, innovation))
         obs = Observation(t, frame_no, blobs, times, point)
         dt = t - track.last.t_s
         # A jump no ball can make (beyond the fastest kick) is a wrong blob.
@@ -524,7 +525,7 @@ class Tracker:
             def chi2(k: Kinematics, c=c) -> float:
                 p, cov = k.predict(c.t_s)
                 d = c.position_m - p
-                return float(d @ np.linalg.solve(cov + c.covariance + 1e-8 * np.eye(3), d))
+                return float(d @ solve(cov + c.covariance + 1e-8 * np.eye(3), d))
 
             if chi2(k_new) < chi2(k_old):
                 old.last -= 1
@@ -764,7 +765,7 @@ def kinematic_fit_free(points: list[Point3]) -> tuple[float, float]:
     a = np.array(a_rows)
     w = np.array(weights)
     info = a.T @ (a * w[:, None])
-    cov = np.linalg.inv(info + 1e-12 * np.eye(3))
+    cov = inv(info + 1e-12 * np.eye(3))
     theta = cov @ (a.T @ (w * np.array(rhs)))
     return float(theta[2]), float(math.sqrt(max(cov[2, 2], 0.0)))
 
