@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _linalg
 from ._calibration import Calibration
 from ._crossing import (
     LONE_GROUND_RMS_PX,
@@ -129,6 +130,7 @@ class Judge:
         self.fits = 0
         self.last_frame = -1
         self.last_t_s = math.nan
+        _linalg.load()
         if warm_up:
             self.fitter.warm_up()
 

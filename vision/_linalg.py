@@ -22,6 +22,12 @@ def _dgesv():
     return _DGESV
 
 
+def load() -> None:
+    """Import the LAPACK binding now (a judge does at its start, so that its first frames do
+    not wait for SciPy's import)."""
+    _dgesv()
+
+
 def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``x`` with ``a @ x = b`` (``a``: ``(n, n)``, ``b``: ``(n,)`` or ``(n, k)``), float64.
 
