@@ -391,9 +391,10 @@ def shot(rng, *, preset="football", speed_mps=25.0, target_xz=None, origin_m=Non
     spin = (rng.uniform(-6, 6), rng.uniform(-3, 3)) if speed_mps > 12 else (0.0, 0.0)
     y0 = aim_kick(preset, goal, origin_m, target_xz, speed_mps, *spin)
     name = f"shot-{speed_mps:g}mps"
+    aim = f"x = {target_xz[0]:+.2f} m, z = {target_xz[1]:.2f} m"
     return _scene_from_state(name, preset, y0, rng=rng, cams=cams, fps=fps,
                              image_size=image_size,
-                             description=f"shot at {speed_mps:g} m/s to {target_xz}", **kw)
+                             description=f"shot at {speed_mps:g} m/s aimed at {aim}", **kw)
 
 
 def wide(rng, *, preset="football", speed_mps=22.0, cams=2, fps=240.0, image_size=(1280, 720),
