@@ -590,11 +590,21 @@ class RK4(AbstractIntegrator):
             # Order them by their roots, not their chords: a few Newton steps on every cubic
             # (two events in one step, the line and a bounce just past it, were taken in
             # the wrong order by the chord and the line then never seen again).
+            # Safeguarded: g <= 0 at the bracket's lower end, > 0 at 1, so a Newton step
+            # that leaves the bracket bisects it instead. Plain Newton from the chord stayed
+            # at the chord where the cubic turns (a hop after a bounce: the ground's chord
+            # said 0.19 of the step, its root is at 0.73), which put the ground before the
+            # line just behind it (at 0.19), and the line, met late, was judged where the ball
+            # landed, beside the goal: a goal called wide at 250 ms steps.
             cubic = jax.lax.stop_gradient(jnp.stack([g0, lin[1], lin[2], lin[3]]))
-            for _ in range(3):
+            lo_b, hi_b = lo_a, jnp.ones_like(est_a)
+            for _ in range(6):
                 value, slope = affine_g(est_a, cubic)
+                lo_b = jnp.where(value <= 0.0, est_a, lo_b)
+                hi_b = jnp.where(value > 0.0, est_a, hi_b)
                 refined = est_a - value / jnp.where(slope == 0.0, 1.0, slope)
-                est_a = jnp.where((refined >= lo_a) & (refined <= 1.0), refined, est_a)
+                est_a = jnp.where((refined >= lo_b) & (refined <= hi_b), refined,
+                                  0.5 * (lo_b + hi_b))
             # Events the ball is already past where the step starts (it met another first
             # at the end of the last step: a bounce taking it over the line, a post sending
             # it over a touch line): they happen there.

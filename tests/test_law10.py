@@ -67,6 +67,21 @@ def test_a_ball_off_the_bar_into_the_back_of_the_wall_hit_the_woodwork():
     assert ko.Outcome(int(flight.outcome)) is ko.Outcome.WOODWORK
 
 
+def test_a_hop_over_the_line_after_a_bounce_is_judged_where_it_crosses():
+    # A low in-swinging corner bounces three times along the goal mouth and hops over the
+    # line 2.7 m from the centre, then into the side netting from inside: a goal. On a
+    # 250 ms step (as a sweep chooses for 1 mm) the hop's ground contact and the line fall in
+    # one step; ordered by a root estimate stuck at the ground's chord, the ground came
+    # first, the line was met late where the ball landed, 3.78 m out, and the goal was wide.
+    kick, scenario = ko.Kick.from_cli_units(31.0, 10.5, 16.0, 14.0), ko.corner()
+    for step in (0.25, 0.01):
+        flight = ko.simulate(kick, scenario, integrator=ko.RK4(step_s=step))
+        assert ko.Outcome(int(flight.outcome)) is ko.Outcome.GOAL, step
+        line = np.asarray(flight.solution.line_state)
+        assert line[1] == pytest.approx(float(scenario.ball_radius_m), abs=1e-9)
+        assert line[0] == pytest.approx(2.693, abs=5e-3)
+
+
 def _scenarios():
     """Every scenario (corners both sides, free kicks left and right, the penalties); the
     football ones without a wall share one name so that they share one compiled program."""
