@@ -26,6 +26,7 @@ from ._outcome import (
     woodwork_distance,
 )
 from ._scenario import Scenario
+from ._world import GOAL_SCORED, OUT, wall_in_plane_distance
 
 # The share of a block's flights whose woodwork is searched among those gathered (the
 # contact-free judgement); a block with more near the frame searches all of its flights.
@@ -225,3 +226,53 @@ def centre_x_past_line(position_m, velocity_mps, accel_mps2, radius_m):
     """x of the ball centre where it reaches ``y = r``, ``(L,)``."""
     return jax.vmap(lambda p, v, a: centre_past_line(p, v, radius_m, a))(
         position_m, velocity_mps, accel_mps2)[:, 0]
+
+
+def whole_outputs(ends, scenario: Scenario) -> dict[str, Float[Array, " N"]]:
+    """A sweep's outputs (:data:`kickopt._sweep.OUTPUTS`) from whole flights'
+    :class:`~kickopt._lanes.WholeEnds`: what :func:`kickopt._flight.flight_from_solution`
+    and :func:`~kickopt._outcome.classify_flight` give for them (the same formulas on the
+    same records).
+
+    Arguments:
+        ends: the flights' records, ``N`` flights.
+        scenario: the scenario.
+
+    Returns:
+        The outputs, each ``(N,)``; ``whole_flight`` 1.
+    """
+    r = scenario.ball_radius_m
+    crossed = ends.plane_found[:, 0]
+    state = jnp.where(crossed[:, None], ends.plane_state[:, 0], ends.state)
+    position = state[:, :3]
+    if scenario.wall is not None:
+        wall_state = jnp.where(ends.plane_found[:, 1:2], ends.plane_state[:, 1], ends.state)
+        gap = jax.vmap(lambda p: wall_clearance(p, scenario.wall, r))(wall_state[:, :3])
+        gap = jnp.where(ends.plane_found[:, 1], gap, jnp.inf)
+        # Blocked: the overlap the ball had with the wall's rectangle where it met it.
+        blocked_gap = jax.vmap(lambda p: wall_in_plane_distance(scenario.wall, p))(
+            jnp.where(ends.met_wall[:, None], ends.wall_point_m, 0.0)) - r
+        gap = jnp.where(ends.met_wall, jnp.minimum(blocked_gap, -1e-9), gap)
+    else:
+        gap = jnp.full(crossed.shape, jnp.inf, state.dtype)
+    margin = jnp.where(crossed,
+                       jax.vmap(lambda x, z: opening_margin(x, z, scenario))(position[:, 0],
+                                                                             position[:, 2]),
+                       jnp.minimum(ends.max_y_m, 0.0))
+    out = ends.decision == OUT
+    beside = jnp.abs(jnp.where(out, ends.line_x_m, 0.0)) >= scenario.frame.side_net_x_m
+    outcome = jnp.select(
+        [ends.met_wall, ends.decision == GOAL_SCORED, ends.met_woodwork,
+         ends.met_side_netting | (out & beside), out],
+        [Outcome.BLOCKED, Outcome.GOAL, Outcome.WOODWORK, Outcome.WIDE, Outcome.OVER],
+        Outcome.SHORT)
+    nan = jnp.asarray(jnp.nan, state.dtype)
+    return {
+        "outcome": outcome.astype(jnp.int8),
+        "margin_m": margin,
+        "crossing_x_m": jnp.where(crossed, position[:, 0], nan),
+        "crossing_z_m": jnp.where(crossed, position[:, 2], nan),
+        "flight_time_s": jnp.where(crossed, ends.plane_t_s[:, 0], ends.t_s),
+        "wall_clearance_m": gap,
+        "whole_flight": jnp.ones(crossed.shape, jnp.int8),
+    }

@@ -504,29 +504,35 @@ class RK4(AbstractIntegrator):
         return _split(event_t, event_state, event_rate, num_events - 2, y0, end_t, end_state,
                       landed, sample_t, samples)
 
-    def _solve_world(self, model, y0, events, save_samples):
-        """The whole flight: steps cut short at each event, the rest taken from there.
+    def world_iterations(self, events: Events) -> int:
+        """Iterations of the whole flight's loop (static): each event takes one (contacts,
+        skids turning into rolls, the planes, the apex, the line); a flight with more events
+        than this allows ends early (``contact-limit``)."""
+        return self.num_steps + events.world.max_contacts + events.planes.shape[0] + 6
 
-        Each iteration of one ``lax.scan`` takes an RK4 step, finds the events on it (affine
-        ones as cubics of the step fraction on the method's dense output, the woodwork and
-        the wall at the ends and at the chord's nearest approach), locates the earliest by
-        safeguarded Newton iteration (frozen, then one step with derivatives: the event
-        time carries the implicit derivative ``-dg / g'``), and acts on it; the next step
-        starts there. Events are at most a few per flight, so ``max_contacts + P + 6``
-        extra iterations cover them and the scan's length stays static (a flight that runs
-        out of them first ends there, ``contact-limit``).
+    def world_step(self, model: AbstractModel, events: Events, dtype):
+        """One iteration of the whole flight (:meth:`_solve_world`'s loop body): an RK4
+        step cut short at its earliest event, which is acted on.
+
+        Arguments:
+            model: the ball-flight model.
+            events: the planes, the ground height and the world (not None).
+            dtype: the state's dtype.
+
+        Returns:
+            ``step((t, y, discrete)) -> ((t, y, discrete), logged, (t_sample, y_sample))``:
+            the next carry, the iteration's :class:`kickopt._world.Logged` row (``acted``
+            False where no event was acted on) and the sample it records (NaN time once
+            the flight is over). A flight whose carry no longer changes has ended: at
+            ``t_max`` or by an event (mode ``ENDED``).
         """
         world = events.world
-        dtype = y0.dtype
         planes = events.planes.astype(dtype)
         num_planes = planes.shape[0]
         num_affine = NUM_FIXED_AFFINE + num_planes
         num_pieces = world.num_pieces
         h_full = jnp.asarray(self.step_s, dtype)
         t_max = jnp.asarray(self.num_steps * self.step_s, dtype)
-        # Each event takes one iteration: contacts, skids turning into rolls, the planes, the
-        # apex, the line; a flight with more than this many ends early (``contact-limit``).
-        iterations = self.num_steps + world.max_contacts + num_planes + 6
         offsets = affine_offsets(world, planes)
         prisms = world_prisms(world)
         ellipses = world.frame.shape == "elliptical"
@@ -567,7 +573,7 @@ class RK4(AbstractIntegrator):
             distance, normal = prism_distance(p, *solid, ellipses=ellipses)
             return world.ball_radius_m - distance, -dot3(normal, dp), normal
 
-        def step(carry, _):
+        def step(carry):
             t, y, d = carry
             alive = (d.mode != ENDED) & (t < t_max - 1e-12)
             h = jnp.maximum(jnp.minimum(h_full, t_max - t), 0.0)
@@ -692,11 +698,35 @@ class RK4(AbstractIntegrator):
             d_out = jax.tree.map(lambda new, old: jnp.where(acted, new, old), d_new, d)
             d_out = d_out._replace(max_y=top)
             logged = logged._replace(acted=acted)
-            out = (logged, (jnp.where(alive, t_out, jnp.nan), y_out) if save_samples else None)
-            return (t_out, y_out, d_out), out
+            return (t_out, y_out, d_out), logged, (jnp.where(alive, t_out, jnp.nan), y_out)
+
+        return step
+
+    def _solve_world(self, model, y0, events, save_samples):
+        """The whole flight: steps cut short at each event, the rest taken from there.
+
+        Each iteration of one ``lax.scan`` takes an RK4 step, finds the events on it (affine
+        ones as cubics of the step fraction on the method's dense output, the woodwork and
+        the wall at the ends and at the chord's nearest approach), locates the earliest by
+        safeguarded Newton iteration (frozen, then one step with derivatives: the event
+        time carries the implicit derivative ``-dg / g'``), and acts on it; the next step
+        starts there. Events are at most a few per flight, so ``max_contacts + P + 6``
+        extra iterations cover them and the scan's length stays static (a flight that runs
+        out of them first ends there, ``contact-limit``).
+        """
+        world = events.world
+        dtype = y0.dtype
+        num_planes = events.planes.shape[0]
+        t_max = jnp.asarray(self.num_steps * self.step_s, dtype)
+        step = self.world_step(model, events, dtype)
+
+        def body(carry, _):
+            carry, logged, sample = step(carry)
+            return carry, (logged, sample if save_samples else None)
 
         init = (jnp.zeros((), dtype), y0, initial_discrete(world, y0, num_planes))
-        (t_end, y_end, d), (log, out) = jax.lax.scan(step, init, None, length=iterations)
+        (t_end, y_end, d), (log, out) = jax.lax.scan(body, init, None,
+                                                     length=self.world_iterations(events))
         if save_samples:
             sample_t, samples = out
         else:

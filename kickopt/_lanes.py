@@ -304,3 +304,167 @@ def decided_solution(field, decisions: Decisions, events: Events,
         end_t_s=end_t,
         end_state=end_state,
     )
+
+
+class WholeEnds(NamedTuple):
+    """What the judgement of a whole flight needs of it (:func:`integrate_whole_queue`),
+    ``N`` flights: the records :func:`kickopt._integrate.solution_from_log` picks from a
+    whole flight's log, kept as the flight goes.
+
+    Attributes:
+        t_s, state: where the flight ended (by an event, at ``t_max``, or out of
+            iterations), ``(N,)`` and ``(N, 9)``.
+        decision: the Law 10 decision (:data:`kickopt._world.GOAL_SCORED`, ...).
+        max_y_m: the largest y of the ball centre, m.
+        plane_found, plane_t_s, plane_state: each plane's first crossing, ``(N, P)``,
+            ``(N, P)``, ``(N, P, 9)`` (zeros where not crossed).
+        line_x_m: x of the ball centre where it first reached ``y = r``.
+        met_wall, met_woodwork, met_side_netting: the contacts recorded.
+        wall_point_m: the ball centre where it met the wall, ``(N, 3)``.
+    """
+
+    t_s: Float[Array, " N"]
+    state: Float[Array, "N 9"]
+    decision: Array
+    max_y_m: Float[Array, " N"]
+    plane_found: Bool[Array, "N P"]
+    plane_t_s: Float[Array, "N P"]
+    plane_state: Float[Array, "N P 9"]
+    line_x_m: Float[Array, " N"]
+    met_wall: Bool[Array, " N"]
+    met_woodwork: Bool[Array, " N"]
+    met_side_netting: Bool[Array, " N"]
+    wall_point_m: Float[Array, "N 3"]
+
+
+def _record(ends: WholeEnds, logged, num_planes: int) -> WholeEnds:
+    # One iteration's log row into the records (each plane's and the line's first event,
+    # the contacts by surface), as solution_from_log picks them from the whole log.
+    from ._world import BAR, E_LINE, NUM_FIXED_AFFINE, RIGHT_POST, SIDE_NETTING, WALL
+
+    acted, event, surface = logged.acted, logged.event, logged.surface
+    planes = [acted & (event == NUM_FIXED_AFFINE + i) & ~ends.plane_found[:, i]
+              for i in range(num_planes)]
+    first = jnp.stack(planes, -1)
+    line = acted & (event == E_LINE) & ~jnp.isfinite(ends.line_x_m)
+    contact = acted & (surface >= 0)
+    wall = contact & (surface == WALL)
+    return ends._replace(
+        plane_found=ends.plane_found | first,
+        plane_t_s=jnp.where(first, logged.t[:, None], ends.plane_t_s),
+        plane_state=jnp.where(first[:, :, None], logged.state[:, None, :], ends.plane_state),
+        line_x_m=jnp.where(line, logged.state[:, 0], ends.line_x_m),
+        met_wall=ends.met_wall | wall,
+        met_woodwork=ends.met_woodwork | (contact & (surface >= RIGHT_POST) & (surface <= BAR)),
+        met_side_netting=ends.met_side_netting | (contact & (surface == SIDE_NETTING)),
+        wall_point_m=jnp.where(wall[:, None], logged.state[:, :3], ends.wall_point_m),
+    )
+
+
+def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Events,
+                          integrator: RK4, lanes: int, lane_data) -> WholeEnds:
+    """Integrate the whole flights (contacts included) of the first ``count`` of ``N``
+    launch states, ``lanes`` at a time, each until it ends.
+
+    Each lane carries its flight through its contacts, iteration by iteration of
+    :meth:`RK4.world_step <kickopt.RK4.world_step>` (the very iterations
+    :func:`kickopt.simulate` takes, the same arithmetic), and takes the next flight of the
+    queue once its own has ended (by an event or at ``t_max``) or used up the whole
+    flight's iterations (:meth:`~kickopt.RK4.world_iterations`); lanes are refilled in
+    batches, once an eighth of them are free. So a flight costs the iterations it needs,
+    not the longest flight's.
+
+    Arguments:
+        step_for: ``step_for(data)`` is the :meth:`~kickopt.RK4.world_step` of one flight
+            whose per-flight data is ``data`` (called under ``vmap``).
+        y0: the launch states.
+        count: how many of them to integrate (traced; the rest are left as zeros).
+        events: the planes, ground height and world of the flights.
+        integrator: the RK4.
+        lanes: flights integrated side by side (at most ``N``).
+        lane_data: the per-flight data, a pytree of ``(N, ...)`` arrays.
+
+    Returns:
+        The :class:`WholeEnds` of the ``N`` flights.
+    """
+    from ._world import ENDED, initial_discrete
+
+    dtype = y0.dtype
+    total = y0.shape[0]
+    lanes = min(lanes, total)
+    num_planes = events.planes.shape[0]
+    world = events.world
+    iterations = integrator.world_iterations(events)
+    t_max = jnp.asarray(integrator.num_steps * integrator.step_s, dtype)
+    refill_at = max(1, lanes // 8)
+    count = jnp.minimum(jnp.asarray(count, jnp.int32), total)
+    step = jax.vmap(lambda data, carry: step_for(data)(carry)[:2])
+    launch = jax.vmap(lambda y: initial_discrete(world, y, num_planes))
+
+    def take(tree, index):
+        return jax.tree.map(lambda a: a[index], tree)
+
+    def blank(n):
+        zeros = jnp.zeros(n, dtype)
+        no = jnp.zeros(n, bool)
+        return WholeEnds(
+            t_s=zeros, state=jnp.zeros((n, 9), dtype), decision=jnp.zeros(n, jnp.int32),
+            max_y_m=zeros, plane_found=jnp.zeros((n, num_planes), bool),
+            plane_t_s=jnp.zeros((n, num_planes), dtype),
+            plane_state=jnp.zeros((n, num_planes, 9), dtype),
+            line_x_m=jnp.full(n, jnp.nan, dtype), met_wall=no, met_woodwork=no,
+            met_side_netting=no, wall_point_m=jnp.zeros((n, 3), dtype))
+
+    def where_lanes(mask, a, b):
+        return jax.tree.map(
+            lambda x, y: jnp.where(mask.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b)
+
+    def body(carry):
+        lane, out, queued = carry
+        (t, y, d), rec, used, done, kick, alive, data = lane
+        (t, y, d), logged = step(data, (t, y, d))
+        rec = _record(rec, logged, num_planes)
+        used = used + 1
+        # Ended (the scan's next iteration would change nothing), or out of iterations.
+        over = (d.mode == ENDED) | ~(t < t_max - 1e-12) | (used >= iterations)
+        done = done | over
+        lane = ((t, y, d), rec, used, done, kick, alive, data)
+        refill = (jnp.sum(done & alive) >= refill_at) & (queued < count)
+        lane, out, queued = jax.lax.cond(refill, flush, lambda *a: a, lane, out, queued)
+        return lane, out, queued
+
+    def flush(lane, out, queued):
+        # Record the ended flights and give their lanes the next ones in the queue.
+        (t, y, d), rec, used, done, kick, alive, data = lane
+        free = done & alive
+        target = jnp.where(free, kick, total)
+        ended = rec._replace(t_s=t, state=y, decision=d.decision.astype(jnp.int32),
+                             max_y_m=d.max_y)
+        out = jax.tree.map(lambda b, v: b.at[target].set(v, mode="drop"), out, ended)
+        new = queued + jnp.cumsum(free, dtype=queued.dtype) - 1
+        has = free & (new < count)
+        new = jnp.clip(new, 0, total - 1)
+        fresh_y = y0[new]
+        fresh = (jnp.zeros(lanes, dtype), fresh_y, launch(fresh_y))
+        t, y, d = where_lanes(free, fresh, (t, y, d))
+        rec = where_lanes(free, blank(lanes), rec)
+        used = jnp.where(free, 0, used)
+        kick = jnp.where(free, new, kick)
+        alive = jnp.where(free, has, alive)
+        data = where_lanes(free, take(lane_data, new), data)
+        done = jnp.where(free, ~has, done)
+        lane = ((t, y, d), rec, used, done, kick, alive, data)
+        return lane, out, queued + jnp.sum(free).astype(queued.dtype)
+
+    def cond(carry):
+        return jnp.any(~carry[0][3])
+
+    first = jnp.arange(lanes)
+    start_y = y0[first]
+    has = first < count
+    lane = ((jnp.zeros(lanes, dtype), start_y, launch(start_y)), blank(lanes),
+            jnp.zeros(lanes, jnp.int32), ~has, first, has, take(lane_data, first))
+    queued = jnp.minimum(count, lanes)
+    lane, out, _ = jax.lax.while_loop(cond, body, (lane, blank(total), queued))
+    _, out, _ = flush(lane, out, count)
+    return out

@@ -40,11 +40,11 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int
 
 from . import _programs
-from ._decide import decide
-from ._flight import default_model, simulate_unjitted
+from ._decide import decide, whole_outputs
+from ._flight import default_model, world_for
 from ._integrate import RK4, Events
-from ._kick import Kick
-from ._lanes import decided_solution, integrate_queue, launch_lanes
+from ._kick import Kick, launch_state
+from ._lanes import decided_solution, integrate_queue, integrate_whole_queue, launch_lanes
 from ._models import AbstractModel
 from ._outcome import Outcome
 from ._parameters import PARAMETERS, apply, check_names
@@ -59,10 +59,9 @@ BLOCK = 128
 LANES = 512
 # The most flights judged together (kickopt._decide).
 JUDGE_BLOCK = 4096
-# Whole flights (the second pass) integrated side by side, and per device per call of
-# their program: few enough that the padding of a chunk's last call costs little.
-WHOLE_BLOCK = 64
-WHOLE_PER_DEVICE = 256
+# Whole flights (the second pass) integrated side by side on a device
+# (kickopt._lanes.integrate_whole_queue).
+WHOLE_LANES = 256
 # A contact-free flight whose centre passes this close to a touch line (at a step's end) is
 # handed to the whole flight: its path between two steps bulges no further, m.
 TOUCH_SPARE_M = 0.25
@@ -276,27 +275,25 @@ def _chunk(indices, sampler, kick, model, scenario, integrator, mesh, whole_flig
 
 
 def _whole_evaluate(indices, sampler, kick, model, scenario, integrator):
-    """The sweep's outputs of the points ``indices`` (a multiple of :data:`WHOLE_BLOCK`)
-    from their whole flights, as :func:`kickopt.simulate` integrates and judges them."""
+    """The sweep's outputs of the points ``indices`` from their whole flights, integrated
+    and judged as :func:`kickopt.simulate` does (:func:`kickopt._lanes.integrate_whole_queue`:
+    its iterations, as lanes); indices below 0 are padding (after the others), left out."""
     dtype = kick.speed_mps.dtype
-    values = jax.vmap(sampler)(indices)
+    values = jax.vmap(sampler)(jnp.maximum(indices, 0))
+    world = world_for(scenario, model, integrator.max_contacts)
+    events = Events(planes=scenario.planes, ground_z_m=scenario.ball_radius_m, world=world)
 
-    def one(v):
-        k, m = apply(kick, model, sampler.names, v.astype(dtype))
-        f = simulate_unjitted(k, scenario, m, integrator, whole_flight=True)
-        return {
-            "outcome": f.outcome.astype(jnp.int8),
-            "margin_m": f.margin_m,
-            "crossing_x_m": f.crossing_position_m[0],
-            "crossing_z_m": f.crossing_position_m[2],
-            "flight_time_s": jnp.where(f.crossed, f.crossing_t_s, f.end_t_s),
-            "wall_clearance_m": f.wall_clearance_m,
-            "whole_flight": jnp.asarray(1, jnp.int8),
-        }
+    def launch(v):
+        k, _ = apply(kick, model, sampler.names, v.astype(dtype))
+        return launch_state(k, scenario.ball_position_m)
 
-    blocks = values.reshape((-1, WHOLE_BLOCK) + values.shape[1:])
-    out = jax.lax.map(jax.vmap(one), blocks)
-    return jax.tree.map(lambda a: a.reshape(-1), out)
+    def step_for(v):
+        _, m = apply(kick, model, sampler.names, v.astype(dtype))
+        return integrator.world_step(m, events, dtype)
+
+    ends = integrate_whole_queue(step_for, jax.vmap(launch)(values), jnp.sum(indices >= 0),
+                                 events, integrator, WHOLE_LANES, values)
+    return whole_outputs(ends, scenario)
 
 
 def _whole_unjitted(indices, sampler, kick, model, scenario, integrator, mesh):
@@ -515,8 +512,6 @@ def sweep(
     lanes = BLOCK * math.ceil(per_device / BLOCK)
     step = lanes * len(devices)
     low = (cast(kick, dtype), cast(model, dtype), cast(program_key(scenario), dtype))
-    # The whole flights' calls: as many per device as keep the padding of the last small.
-    whole_step = min(step, WHOLE_PER_DEVICE * len(devices))
     n = stop - start
     kinds = {"outcome": np.int8, "whole_flight": np.int8}
     out = {k: np.empty(n, kinds.get(k, np.float64)) for k in OUTPUTS}
@@ -549,15 +544,17 @@ def sweep(
         (again,) = np.nonzero(out["whole_flight"][i:end])
         again = again + i
         if again.size:
-            rows = np.concatenate([again, np.repeat(again[-1:], (-again.size) % whole_step)])
-            pending = [(j, _whole(_placed(rows[j:j + whole_step] + start, mesh), sampler,
-                                  *low, integrator, mesh))
-                       for j in range(0, rows.size, whole_step)]
-            for j, result in pending:
-                res = _fetch(result)
-                take = again[j:j + whole_step]
+            # One call of the chunk's size: each device's share first in its part, then
+            # padding (-1), which its queue leaves out.
+            parts = np.array_split(again, len(devices))
+            share = step // len(devices)
+            rows = np.full(step, -1, np.int64)
+            for d, part in enumerate(parts):
+                rows[d * share:d * share + part.size] = part + start
+            res = _fetch(_whole(_placed(rows, mesh), sampler, *low, integrator, mesh))
+            for d, part in enumerate(parts):
                 for k in out:
-                    out[k][take] = res[k][:take.size]
+                    out[k][part] = res[k][d * share:d * share + part.size]
         if not first_done:
             first_done.append((time.perf_counter(), min(step, n)))
         if progress is not None:
