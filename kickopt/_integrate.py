@@ -384,6 +384,15 @@ def no_event(y) -> Logged:
                   after=y, surface=jnp.asarray(-1), reason=jnp.asarray(-1))
 
 
+def _first_min(values, least):
+    """``jnp.argmin(values)`` of a 1-D array whose minimum is ``least``: the first index of
+    the minimum (of the first NaN where there is one), as one plain integer ``min``. XLA:CPU
+    runs argmin's variadic reduction element by element: under ``vmap`` over a sweep's
+    lanes it cost more than the rest of the event search (benchmarks/README.md, "Sweeps")."""
+    index = jnp.arange(values.shape[0])
+    return jnp.min(jnp.where((values == least) | jnp.isnan(values), index, values.shape[0]))
+
+
 def _cubic_max(c0, c1, c2, c3, upper):
     # Largest value of c0 + c1 s + c2 s^2 + c3 s^3 on [0, upper]: the ends, and the vertex
     # of its quadratic part (the cubic term of a step is a small correction there, and the
@@ -643,8 +652,8 @@ class RK4(AbstractIntegrator):
             # The earliest affine event and the earliest solid are located apart (two roots,
             # one loop): ordering them by their linear estimates alone let a plane that came
             # later hide a post (the distance to a post is far from linear on a step).
-            event_a, event_q = jnp.argmin(est_a), jnp.argmin(est_q)
             first_a, first_q = jnp.min(est_a), jnp.min(est_q)
+            event_a, event_q = _first_min(est_a, first_a), _first_min(est_q, first_q)
             hit_a, hit_q = jnp.isfinite(first_a), jnp.isfinite(first_q)
             pick_a = jnp.arange(num_affine) == event_a
             pick_q = jnp.arange(num_pieces) == event_q
