@@ -11,6 +11,13 @@ there), and the loop stops when every flight of the block has stopped. The step 
 flight is the very step ``RK4.solve`` takes, and its events are located the same way, on the
 step's cubic Hermite interpolant (:func:`kickopt._integrate.locate_on_steps`), after the
 loop and once per flight.
+
+The whole flights (contacts included) that a sweep needs for the kicks the contact-free
+flight does not decide run as lanes too (:func:`integrate_whole_queue`), each lane carrying
+its flight through its bounces, posts, bar, nets and wall with the iterations
+:func:`kickopt.simulate` takes (:meth:`RK4.world_step <kickopt.RK4.world_step>` under
+``vmap``: the same arithmetic, so the same outcomes), until it ends, then taking the next
+flight of the queue.
 """
 
 from __future__ import annotations

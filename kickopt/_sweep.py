@@ -13,11 +13,13 @@ The evaluation is one ``jit``: ``shard_map`` over a 1-D mesh of ``jax.devices()`
 the device's queue as soon as its flight is decided (:mod:`kickopt._lanes`), then judged in
 blocks (:mod:`kickopt._decide`). Outcomes are the whole flight's: the contact-free flight
 decides every kick that meets nothing (ground, frame, wall, touch line) before it is
-decided, and the others are integrated again as whole flights (:func:`kickopt.simulate`'s),
-batched, in a second program (:func:`_whole`). The host loops over chunks of the first
-program, one in flight while the previous one is copied back and its second pass runs, so
-that memory stays bounded by the chunk. Under ``jax.distributed`` the mesh spans every
-process's devices and each process computes its own lanes.
+decided, and the others are integrated again as whole flights in a second program
+(:func:`_whole`): :func:`kickopt.simulate`'s own iterations, as queued lanes
+(:func:`kickopt._lanes.integrate_whole_queue`), so each costs the iterations it needs.
+The host loops over chunks of the first program, one in flight while the previous one is
+copied back and its second pass runs, so that memory stays bounded by the chunk. Under
+``jax.distributed`` the mesh spans every process's devices and each process computes its
+own lanes.
 
 The RK4 step is chosen for the accuracy asked (:func:`choose_integrator`): a pilot of kicks
 spread over the sweep is integrated at two steps, and the coarsest step whose largest
