@@ -328,6 +328,7 @@ class WholeEnds(NamedTuple):
         line_x_m: x of the ball centre where it first reached ``y = r``.
         met_wall, met_woodwork, met_side_netting: the contacts recorded.
         wall_point_m: the ball centre where it met the wall, ``(N, 3)``.
+        iterations: the iterations the flight took (what it cost).
     """
 
     t_s: Float[Array, " N"]
@@ -342,6 +343,7 @@ class WholeEnds(NamedTuple):
     met_woodwork: Bool[Array, " N"]
     met_side_netting: Bool[Array, " N"]
     wall_point_m: Float[Array, "N 3"]
+    iterations: Array
 
 
 def _record(ends: WholeEnds, logged, num_planes: int) -> WholeEnds:
@@ -420,7 +422,8 @@ def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Even
             plane_t_s=jnp.zeros((n, num_planes), dtype),
             plane_state=jnp.zeros((n, num_planes, 9), dtype),
             line_x_m=jnp.full(n, jnp.nan, dtype), met_wall=no, met_woodwork=no,
-            met_side_netting=no, wall_point_m=jnp.zeros((n, 3), dtype))
+            met_side_netting=no, wall_point_m=jnp.zeros((n, 3), dtype),
+            iterations=jnp.zeros(n, jnp.int32))
 
     def where_lanes(mask, a, b):
         return jax.tree.map(
@@ -429,9 +432,12 @@ def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Even
     def body(carry):
         lane, out, queued = carry
         (t, y, d), rec, used, done, kick, alive, data = lane
-        (t, y, d), logged = step(data, (t, y, d))
-        rec = _record(rec, logged, num_planes)
-        used = used + 1
+        new, logged = step(data, (t, y, d))
+        # A lane whose flight is over waits for its refill as it is: a flight out of
+        # iterations must end where the whole flight's scan ends it.
+        t, y, d = where_lanes(done, (t, y, d), new)
+        rec = _record(rec, logged._replace(acted=logged.acted & ~done), num_planes)
+        used = used + (~done).astype(used.dtype)
         # Ended (the scan's next iteration would change nothing), or out of iterations.
         over = (d.mode == ENDED) | ~(t < t_max - 1e-12) | (used >= iterations)
         done = done | over
@@ -446,7 +452,7 @@ def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Even
         free = done & alive
         target = jnp.where(free, kick, total)
         ended = rec._replace(t_s=t, state=y, decision=d.decision.astype(jnp.int32),
-                             max_y_m=d.max_y)
+                             max_y_m=d.max_y, iterations=used)
         out = jax.tree.map(lambda b, v: b.at[target].set(v, mode="drop"), out, ended)
         new = queued + jnp.cumsum(free, dtype=queued.dtype) - 1
         has = free & (new < count)
