@@ -184,6 +184,16 @@ def section_throughput(args, report):
           f"{errors.max() * 1e3:.4f} mm, median {np.median(errors) * 1e3:.4f} mm; "
           f"{flips} kicks cross in one and not the other")
 
+    # The defaults' outcomes against kickopt.simulate's whole flights (simulate_batch) on a
+    # subsample: the second pass integrates them as lanes, and must give the same ones.
+    rows = np.random.default_rng(3).choice(args.samples, args.check_whole, replace=False)
+    whole = ko.simulate_batch(ko.Kick.from_cli_units(*cold.values[rows].T), scenario, model,
+                              integrator=integrator)
+    differ = int(np.sum(np.asarray(whole.outcome) != cold.outputs["outcome"][rows]))
+    gap = np.nanmax(np.abs(np.asarray(whole.margin_m) - cold.outputs["margin_m"][rows]))
+    print(f"outcomes against simulate_batch's whole flights on {args.check_whole} of the "
+          f"kicks: {differ} differ; margins within {gap:.1e} m")
+
     # The lean scipy loop on a subsample, on one core.
     rhs = lean_rhs(model)
     y_check = np.asarray(y0s[: min(20, len(y0s))])
@@ -219,6 +229,7 @@ def section_throughput(args, report):
     steps = float(np.mean(taken)) + 1.5
     print(f"{steps:.1f} RK4 steps per trajectory (to the deciding step, and its location)")
     report["throughput"] = {"kicks_per_s": rate, "kicks_per_cpu_s": rate_cpu, "wall_s": wall,
+                            "outcomes_differing_from_simulate": differ,
                             "step_s": integrator.step_s, "steps_per_trajectory": steps,
                             "max_error_m": float(errors.max()), "peer_kicks_per_s": peer_rate,
                             "peer_max_error_m": float(peer_err.max()),
@@ -524,6 +535,8 @@ def main():
     p.add_argument("--samples", type=int, default=1_000_000)
     p.add_argument("--peer-kicks", type=int, default=2000)
     p.add_argument("--check", type=int, default=200, help="kicks checked against DOP853")
+    p.add_argument("--check-whole", type=int, default=4096,
+                   help="kicks whose outcomes are checked against simulate_batch")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--fit-seeds", type=int, default=5)
     p.add_argument("--only", default=None, help="comma-separated sections")
