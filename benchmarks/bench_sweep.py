@@ -190,9 +190,12 @@ def section_throughput(args, report):
     whole = ko.simulate_batch(ko.Kick.from_cli_units(*cold.values[rows].T), scenario, model,
                               integrator=integrator)
     differ = int(np.sum(np.asarray(whole.outcome) != cold.outputs["outcome"][rows]))
-    gap = np.nanmax(np.abs(np.asarray(whole.margin_m) - cold.outputs["margin_m"][rows]))
+    gap = np.abs(np.asarray(whole.margin_m) - cold.outputs["margin_m"][rows])
+    again = cold.outputs["whole_flight"][rows] == 1
     print(f"outcomes against simulate_batch's whole flights on {args.check_whole} of the "
-          f"kicks: {differ} differ; margins within {gap:.1e} m")
+          f"kicks: {differ} differ; margins within {gap[again].max():.1e} m where the second "
+          f"pass integrated the whole flight, {gap[~again].max():.1e} m where the contact-free "
+          "flight decided (its crossing, located on its own steps)")
 
     # The lean scipy loop on a subsample, on one core.
     rhs = lean_rhs(model)
