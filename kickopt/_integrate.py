@@ -388,7 +388,8 @@ def _first_min(values, least):
     """``jnp.argmin(values)`` of a 1-D array whose minimum is ``least``: the first index of
     the minimum (of the first NaN where there is one), as one plain integer ``min``. XLA:CPU
     runs argmin's variadic reduction element by element: under ``vmap`` over a sweep's
-    lanes it cost more than the rest of the event search (benchmarks/README.md, "Sweeps")."""
+    lanes it was the dearest part of the whole flight's step (benchmarks/README.md,
+    "Sweeps")."""
     index = jnp.arange(values.shape[0])
     return jnp.min(jnp.where((values == least) | jnp.isnan(values), index, values.shape[0]))
 
