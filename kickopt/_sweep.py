@@ -62,8 +62,12 @@ LANES = 512
 # The most flights judged together (kickopt._decide).
 JUDGE_BLOCK = 4096
 # Whole flights (the second pass) integrated side by side on a device
-# (kickopt._lanes.integrate_whole_queue).
+# (kickopt._lanes.integrate_whole_queue), and the queue of one call of their program on a
+# device: a fixed size, whatever the chunk, so that sweeps of every size run one program
+# (compiled once, kept on disk by the CLI), long enough that lanes rarely wait for the
+# queue's last flights (a call's last WHOLE_LANES flights finish with emptying lanes).
 WHOLE_LANES = 256
+WHOLE_PER_DEVICE = 4096
 # A contact-free flight whose centre passes this close to a touch line (at a step's end) is
 # handed to the whole flight: its path between two steps bulges no further, m.
 TOUCH_SPARE_M = 0.25
@@ -289,12 +293,16 @@ def _whole_evaluate(indices, sampler, kick, model, scenario, integrator):
         k, _ = apply(kick, model, sampler.names, v.astype(dtype))
         return launch_state(k, scenario.ball_position_m)
 
+    y0 = jax.vmap(launch)(values)
+
     def step_for(v):
         _, m = apply(kick, model, sampler.names, v.astype(dtype))
-        return integrator.world_step(m, events, dtype)
+        # In the launch state's dtype, as kickopt.simulate integrates it (float64 under x64
+        # even for a float32 sweep: launch_state's axes are float64).
+        return integrator.world_step(m, events, y0.dtype)
 
-    ends = integrate_whole_queue(step_for, jax.vmap(launch)(values), jnp.sum(indices >= 0),
-                                 events, integrator, WHOLE_LANES, values)
+    ends = integrate_whole_queue(step_for, y0, jnp.sum(indices >= 0), events, integrator,
+                                 WHOLE_LANES, values)
     return whole_outputs(ends, scenario)
 
 
@@ -545,18 +553,24 @@ def sweep(
         # The second pass: the flights the contact-free flight does not decide, whole.
         (again,) = np.nonzero(out["whole_flight"][i:end])
         again = again + i
-        if again.size:
-            # One call of the chunk's size: each device's share first in its part, then
-            # padding (-1), which its queue leaves out.
-            parts = np.array_split(again, len(devices))
-            share = step // len(devices)
-            rows = np.full(step, -1, np.int64)
+        # Calls of WHOLE_PER_DEVICE indices a device: each device's share of a call first
+        # in its part, then padding (-1), which its queue leaves out. All dispatched, then
+        # fetched.
+        per_call = WHOLE_PER_DEVICE * len(devices)
+        calls = []
+        for j in range(0, again.size, per_call):
+            parts = np.array_split(again[j:j + per_call], len(devices))
+            rows = np.full(per_call, -1, np.int64)
             for d, part in enumerate(parts):
-                rows[d * share:d * share + part.size] = part + start
-            res = _fetch(_whole(_placed(rows, mesh), sampler, *low, integrator, mesh))
+                at = d * WHOLE_PER_DEVICE
+                rows[at:at + part.size] = part + start
+            calls.append((parts, _whole(_placed(rows, mesh), sampler, *low, integrator, mesh)))
+        for parts, result in calls:
+            res = _fetch(result)
             for d, part in enumerate(parts):
+                at = d * WHOLE_PER_DEVICE
                 for k in out:
-                    out[k][part] = res[k][d * share:d * share + part.size]
+                    out[k][part] = res[k][at:at + part.size]
         if not first_done:
             first_done.append((time.perf_counter(), min(step, n)))
         if progress is not None:
