@@ -13,6 +13,8 @@ distance to a convex solid, the ground or a line no faster than the path does.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
@@ -21,12 +23,13 @@ from ._frame import inside_goal, piece_distances
 from ._outcome import (
     Outcome,
     centre_past_line,
+    classify_flight,
     opening_margin,
     wall_clearance,
     woodwork_distance,
 )
 from ._scenario import Scenario
-from ._world import GOAL_SCORED, OUT, wall_in_plane_distance
+from ._world import RIGHT_POST, SIDE_NETTING, WALL, wall_in_plane_distance
 
 # The share of a block's flights whose woodwork is searched among those gathered (the
 # contact-free judgement); a block with more near the frame searches all of its flights.
@@ -228,6 +231,12 @@ def centre_x_past_line(position_m, velocity_mps, accel_mps2, radius_m):
         position_m, velocity_mps, accel_mps2)[:, 0]
 
 
+class _Judged(NamedTuple):
+    contact_surface: Array
+    decision: Array
+    line_state: Array
+
+
 def whole_outputs(ends, scenario: Scenario) -> dict[str, Float[Array, " N"]]:
     """A sweep's outputs (:data:`kickopt._sweep.OUTPUTS`) from whole flights'
     :class:`~kickopt._lanes.WholeEnds`: what :func:`kickopt._flight.flight_from_solution`
@@ -259,13 +268,17 @@ def whole_outputs(ends, scenario: Scenario) -> dict[str, Float[Array, " N"]]:
                        jax.vmap(lambda x, z: opening_margin(x, z, scenario))(position[:, 0],
                                                                              position[:, 2]),
                        jnp.minimum(ends.max_y_m, 0.0))
-    out = ends.decision == OUT
-    beside = jnp.abs(jnp.where(out, ends.line_x_m, 0.0)) >= scenario.frame.side_net_x_m
-    outcome = jnp.select(
-        [ends.met_wall, ends.decision == GOAL_SCORED, ends.met_woodwork,
-         ends.met_side_netting | (out & beside), out],
-        [Outcome.BLOCKED, Outcome.GOAL, Outcome.WOODWORK, Outcome.WIDE, Outcome.OVER],
-        Outcome.SHORT)
+    # classify_flight itself, on what it reads of a Solution: the surfaces met (one code for
+    # each kind, which is all it asks of them), the decision and where the line was reached.
+    none = jnp.full(crossed.shape, -1)
+    surfaces = jnp.stack([jnp.where(ends.met_wall, WALL, none),
+                          jnp.where(ends.met_woodwork, RIGHT_POST, none),
+                          jnp.where(ends.met_side_netting, SIDE_NETTING, none)], -1)
+    zero = jnp.zeros_like(ends.line_x_m)
+    line_state = jnp.stack([ends.line_x_m, zero, zero], -1)
+    outcome = jax.vmap(lambda c, d, line: classify_flight(
+        _Judged(contact_surface=c, decision=d, line_state=line), scenario))(
+            surfaces, ends.decision, line_state)
     nan = jnp.asarray(jnp.nan, state.dtype)
     return {
         "outcome": outcome.astype(jnp.int8),
