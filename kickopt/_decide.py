@@ -240,8 +240,8 @@ class _Judged(NamedTuple):
 def whole_outputs(ends, scenario: Scenario) -> dict[str, Float[Array, " N"]]:
     """A sweep's outputs (:data:`kickopt._sweep.OUTPUTS`) from whole flights'
     :class:`~kickopt._lanes.WholeEnds`: what :func:`kickopt._flight.flight_from_solution`
-    and :func:`~kickopt._outcome.classify_flight` give for them (the same formulas on the
-    same records).
+    gives for them (:func:`~kickopt._outcome.classify_flight` itself for the outcome, the
+    same formulas on the same records for the rest).
 
     Arguments:
         ends: the flights' records, ``N`` flights.
