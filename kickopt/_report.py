@@ -143,7 +143,7 @@ def flight_table(report: dict[str, Any]) -> str:
         ]
     else:
         rows.append(("crossing", "never reaches the goal line"))
-    rows.append(("margin", f"{report['margin_m']:+.3f} m (inside the clean-entry opening > 0)"))
+    rows.append(("margin", f"{report['margin_m']:+.3f} m (> 0: inside the clean-entry opening)"))
     depth = report["depth_past_line_m"]
     rows.append(("whole ball past line", f"{depth:+.3f} m" + ("" if depth >= 0 else
                                                              " (never wholly over it)")))

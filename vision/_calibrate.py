@@ -178,10 +178,11 @@ def calibrate_camera(*, image, points, intrinsics, out, name="cam0", fps=None, t
     """
     import cv2
 
+    # Checked before imread, which would print its own warning line for a missing file.
+    if not Path(image).is_file():
+        raise CalibrateError(f"image {image}: no such file")
     frame = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
     if frame is None:
-        if not Path(image).exists():
-            raise CalibrateError(f"image {image}: no such file")
         raise CalibrateError(f"image {image}: not an image OpenCV can read")
     height, width = frame.shape[:2]
     K, dist, size, file_fps = read_intrinsics(intrinsics, name)
