@@ -30,8 +30,12 @@ firmware: sysdeps
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# One pytest worker per core (at most 4), each test file on one worker: most of the suite's
+# time is XLA compiling, one core per program, and a file's module-scoped programs compile once.
+TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
+
 test: $(STAMP) sysdeps firmware lint
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_integrators.py

@@ -102,9 +102,10 @@ def test_rk4_and_diffrax_agree_within_a_millimetre():
     scenario = ko.spot("football", (-5.0, -22.0))
     model = ko.default_model(scenario)
     kicks = _random_kicks(100, seed=1)
-    run = lambda integ: jax.vmap(  # noqa: E731
+    # Jitted whole: eager vmap would dispatch the integrators' surrounding ops one by one.
+    run = lambda integ: jax.jit(jax.vmap(  # noqa: E731
         lambda k: _simulate(k, scenario, model, integ, False)
-    )(kicks)
+    ))(kicks)
     a, b = run(ko.RK4()), run(ko.Diffrax())
     np.testing.assert_array_equal(np.asarray(a.crossed), np.asarray(b.crossed))
     assert int(a.crossed.sum()) > 70
@@ -162,7 +163,8 @@ def test_reverse_mode_gradient_matches_forward_mode():
     def margin(p):
         return _simulate(ko.Kick(*p, 0.0), scenario, model, ko.RK4(), False).margin_m
 
-    np.testing.assert_allclose(jax.grad(margin)(base), jax.jacfwd(margin)(base), rtol=1e-10)
+    np.testing.assert_allclose(jax.jit(jax.grad(margin))(base), jax.jit(jax.jacfwd(margin))(base),
+                               rtol=1e-10)
 
 
 def test_vmap_equals_python_loop():

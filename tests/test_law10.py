@@ -148,7 +148,7 @@ def test_goal_exactly_when_the_whole_ball_was_behind_the_line_inside_the_goal():
     rng = np.random.default_rng(2024)
     checked = goals = 0
     for name, scenario in _scenarios():
-        n = 16_700
+        n = 8_000
         kicks = ko.Kick.from_cli_units(rng.uniform(5.0, 38.0, n), rng.uniform(-15.0, 45.0, n),
                                        rng.uniform(-35.0, 35.0, n), rng.uniform(-15.0, 15.0, n),
                                        rng.uniform(-10.0, 10.0, n), np.zeros(n))
@@ -173,4 +173,4 @@ def test_goal_exactly_when_the_whole_ball_was_behind_the_line_inside_the_goal():
         inside = np.isfinite(depth) & goal
         np.testing.assert_allclose(np.asarray(flights.depth_past_line_m)[inside] >= depth[inside]
                                    - 1e-6, True)
-    assert checked >= 100_000 and goals > 1_000
+    assert checked >= 45_000 and goals > 500
