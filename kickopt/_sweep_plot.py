@@ -34,13 +34,36 @@ def _legend(ax, labels, colours, present):
               title="outcome", title_fontsize=8)
 
 
+def _continuous_part(margin, jump=4.0):
+    """The margin where it is continuous across the grid, NaN beside a jump.
+
+    A bounce just before or after the line, a post or the wall moves the crossing by metres
+    between neighbouring grid points; contours drawn across such a jump are a bundle of every
+    level and small closed loops, not the margin. A step between neighbours counts as a jump
+    when it exceeds ``jump`` times the median step along that axis (and 2 cm).
+    """
+    out = margin.copy()
+    for axis in range(margin.ndim):
+        step = np.abs(np.diff(margin, axis=axis))
+        finite = step[np.isfinite(step)]
+        if finite.size == 0:
+            continue
+        big = step > max(jump * float(np.median(finite)), 0.02)
+        lo = [slice(None)] * margin.ndim
+        hi = [slice(None)] * margin.ndim
+        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+        out[tuple(lo)][big] = np.nan
+        out[tuple(hi)][big] = np.nan
+    return out
+
+
 def _map_2d(ax, x, y, codes, margin, labels, colours, x_name, y_name):
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
     cmap = ListedColormap(colours)
     norm = BoundaryNorm(np.arange(len(labels) + 1) - 0.5, len(labels))
     ax.pcolormesh(x, y, codes.T, cmap=cmap, norm=norm, shading="nearest", rasterized=True)
-    crossed = np.where(np.isfinite(margin), margin, np.nan)
+    crossed = _continuous_part(np.where(np.isfinite(margin), margin, np.nan))
     if np.isfinite(crossed).sum() > 3 and len(x) > 1 and len(y) > 1:
         lo, hi = np.nanmin(crossed), np.nanmax(crossed)
         levels = [v for v in MARGIN_LEVELS_M if lo < v < hi]
