@@ -59,28 +59,33 @@ SEED_KICKS = [(6.5, 0.56, 11.6, False), (8.0, 0.96, 8.3, True), (1.0, 0.33, 3.0,
 
 
 def plan(quick: bool):
-    """The clips: (group, family, seed, kwargs, decoys)."""
+    """The clips: (group, family, seed, kwargs, decoys).
+
+    ``quick`` picks a subset of the full plan, the same clips with the same seeds (a clip kept
+    with ``--keep`` by one is the same clip for the other).
+    """
     size = (1280, 720)
     two = {"cams": 2, "fps": 240.0, "image_size": size}
-    out = []
+    out = []  # (entry, in the quick sample)
     speeds = [5, 8, 12, 16, 20, 25, 30, 35]
-    seeds = [1] if quick else [1, 2]
     for v in speeds:
-        for s in seeds:
-            out.append(("2cam-240", "shot", 100 * v + s, dict(speed_mps=float(v), **two), False))
-    fam_seeds = [1] if quick else [1, 2, 3]
+        for s in (1, 2):
+            out.append((("2cam-240", "shot", 100 * v + s, dict(speed_mps=float(v), **two),
+                         False), s == 1))
     for fam in ("wide", "post", "bar", "lob"):
-        for s in fam_seeds:
-            out.append(("2cam-240", fam, 500 + s, dict(two), s % 2 == 0))
-    margins = [-0.10, -0.03, 0.03, 0.10] if quick else [-0.10, -0.05, -0.03, -0.02, 0.02,
-                                                        0.03, 0.05, 0.10]
+        for s in (1, 2, 3):
+            out.append((("2cam-240", fam, 500 + s, dict(two), s % 2 == 0), s == 1))
+    margins = [-0.10, -0.05, -0.03, -0.02, 0.02, 0.03, 0.05, 0.10]
     for k, m in enumerate(margins):
-        out.append(("2cam-240", "stopped", 700 + k, dict(margin_m=m, **two), k % 2 == 1))
-    for k, m in enumerate([-0.05, 0.05] if quick else [-0.06, -0.03, 0.03, 0.06]):
-        out.append(("2cam-240", "cleared", 800 + k, dict(margin_m=m, **two), False))
+        out.append((("2cam-240", "stopped", 700 + k, dict(margin_m=m, **two), k % 2 == 1),
+                    m in (-0.10, -0.03, 0.03, 0.10)))
+    for k, m in enumerate([-0.06, -0.03, 0.03, 0.06]):
+        out.append((("2cam-240", "cleared", 800 + k, dict(margin_m=m, **two), False),
+                    k in (0, 3)))
     one = {"cams": 1, "fps": 60.0, "image_size": size}
-    for v in ([15, 30] if quick else [10, 15, 20, 25, 30]):
-        out.append(("1cam-60", "shot", 900 + v, dict(speed_mps=float(v), **one), False))
+    for v in [10, 15, 20, 25, 30]:
+        out.append((("1cam-60", "shot", 900 + v, dict(speed_mps=float(v), **one), False),
+                    v in (15, 30)))
     # Looks pushed beyond the renderer's random ranges (the acceptance clips come from another
     # renderer): low sun and long shadows, dim light drifting by 25 %, the whole frame time
     # exposed (the longest blur), heavy noise and compression, dark corners.
@@ -88,14 +93,14 @@ def plan(quick: bool):
               ("shot", dict(speed_mps=30.0)), ("wide", {}), ("post", {}),
               ("stopped", dict(margin_m=-0.05)), ("stopped", dict(margin_m=0.05)),
               ("cleared", dict(margin_m=0.06))]
-    for k, (fam, kw) in enumerate(stress[::2] if quick else stress):
-        out.append(("stress-240", fam, 1100 + k, dict(stress=True, **kw, **two), k % 3 == 2))
+    for k, (fam, kw) in enumerate(stress):
+        out.append((("stress-240", fam, 1100 + k, dict(stress=True, **kw, **two), k % 3 == 2),
+                    k % 2 == 0))
     seed_cam = {"cams": 1, "fps": 30.0, "image_size": (640, 480), "preset": "futsal"}
-    kicks = SEED_KICKS[::3] if quick else SEED_KICKS
-    for k, (dist, _, speed, _) in enumerate(kicks):
-        out.append(("seed-30fps", "seed-kick", 1000 + k,
-                    dict(speed_mps=speed, distance_m=dist, **seed_cam), False))
-    return out
+    for k, (dist, _, speed, _) in enumerate(SEED_KICKS):
+        out.append((("seed-30fps", "seed-kick", 1000 + k,
+                     dict(speed_mps=speed, distance_m=dist, **seed_cam), False), k % 3 == 0))
+    return [entry for entry, in_quick in out if in_quick or not quick]
 
 
 def build(family, seed, kwargs, decoys):
@@ -295,7 +300,9 @@ def main() -> int:
         except ValueError as exc:
             print(f"{group} {family} {seed}: no scene ({exc})", flush=True)
             continue
-        if not (clip / "truth.json").exists():
+        truth_file = clip / "truth.json"
+        if not truth_file.exists() or json.loads(truth_file.read_text()).get("scene") != scene.name:
+            # A kept clip is reused only if it is this scene (its truth names the scene).
             render_scene(scene, clip)
         if args.alone:
             whole, steady = judge_decoded(clip)
