@@ -191,6 +191,38 @@ def test_detector_finds_a_shaded_ball_and_refuses_a_ghost():
     assert det.search(_frame(bg)) == []
 
 
+def test_detector_follows_the_light_of_the_whole_frame(monkeypatch):
+    # The light drops by a quarter between the background and the frame (a cloud, the
+    # camera's gain): a dim ball 45 grey levels over mown grass in the background's light is
+    # then only 10 over the background, under the threshold, unless the background is taken
+    # in the frame's light.
+    import vision._detect as detect
+
+    scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360))
+    det = BallDetector(scene.cameras[0], GOAL)
+    bg = np.zeros((360, 640, 3), np.float64)
+    bg[:] = (50, 120, 60)
+    bg[(np.arange(360) // 40) % 2 == 1] *= 1.15  # mowing stripes
+    det.initialise([_frame(bg.round().astype(np.uint8))] * 3)
+    cx, cy, r = 300.3, 170.6, 10.0
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+    inside = np.clip(r + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)[..., None]
+    lit = bg * (1.0 - inside) + np.array([110.0, 160.0, 110.0]) * inside
+    dim = _frame((0.75 * lit).round().astype(np.uint8))
+    assert det.gain(dim) == pytest.approx(0.75, abs=0.01)
+    b = det.measure(dim, cx + 2.0, cy - 1.0, 30.0, r)
+    assert b is not None and math.hypot(b.u - cx, b.v - cy) < 0.3
+    assert b.radius_px == pytest.approx(r, abs=1.5)
+    found = det.search(dim)
+    assert len(found) == 1 and math.hypot(found[0].u - cx, found[0].v - cy) < 1.0
+    # Taken against the background as it is, the frame is all foreground and the ball lost.
+    monkeypatch.setattr(detect, "GAIN_TOLERANCE", 1e6)
+    det._gain_key = None
+    b = det.measure(dim, cx + 2.0, cy - 1.0, 30.0, r)
+    assert b is None or math.hypot(b.u - cx, b.v - cy) > 0.3 or abs(b.radius_px - r) > 1.5
+    assert not any(math.hypot(f.u - cx, f.v - cy) < 1.0 for f in det.search(dim))
+
+
 def test_background_median_removes_a_moving_ball():
     scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(320, 180))
     det = BallDetector(scene.cameras[0], GOAL)

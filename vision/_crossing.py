@@ -95,6 +95,12 @@ class SegmentFit:
     # The fitted state at the first observation: velocity (m/s) and position covariance (m^2).
     start_v_mps: np.ndarray | None = None
     start_cov_m2: np.ndarray | None = None
+    # The path entered the goal box through the goal mouth (over the line, between the posts
+    # and under the bar). Entering it through its top, sides or back is no crossing of the
+    # line: the net is there, so the segment began behind the line (after a contact in the
+    # goal: the net, the ground, the bar) and the part of the path before its entry is the
+    # fit's extrapolation, not the ball's way in.
+    through_mouth: bool = True
 
 
 class SegmentFitter:
@@ -347,6 +353,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     if dip > 0.03 or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
         margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
+    through_mouth = True
     inside = np.nonzero(depth >= 0.0)[0]
     if len(inside):
         j = int(inside[0])
@@ -370,6 +377,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         extra = SYSTEMATIC_SIGMA_M**2 + (0.5 * MODEL_ACCEL_SIGMA_MPS2 *
                                          max(hi - t_last_obs, 0.0) ** 2) ** 2
         crossing_sigma = (math.sqrt(max(cc[0, 0], 0) + extra), math.sqrt(max(cc[2, 2], 0) + extra))
+        through_mouth = entry_face(goal, _interp(r, np.array([lo]))[0][0, :3]) == (1, 0)
     n_obs = len(sigma_px)
     res_px = r.residuals[:n_obs, :2] * sigma_px[:, None]
     rms = float(np.sqrt(np.mean(res_px**2))) if n_obs else math.nan
@@ -399,7 +407,28 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         chi2_dof=float(r.chi2 / r.dof), iterations=int(r.iterations),
         path_t_s=t_out + t_ref, path_m=st_out[:, :3], path_sigma_m=sig_out,
         reach_t_s=t_reach + t_ref, reach_m=st_r[:, :3], reach_v_mps=st_r[:, 3:6],
-        reach_cov_m2=cov_r, start_v_mps=st_0[0, 3:6].copy(), start_cov_m2=cov_0)
+        reach_cov_m2=cov_r, start_v_mps=st_0[0, 3:6].copy(), start_cov_m2=cov_0,
+        through_mouth=through_mouth)
+
+
+def entry_face(goal: GoalFrame, outside_m: np.ndarray) -> tuple[int, int]:
+    """The face of the goal box nearest a centre just outside it, where a path enters.
+
+    Arguments:
+        goal: the goal frame.
+        outside_m: a ball centre just outside the box, m.
+
+    Returns:
+        ``(axis, side)``: the axis (0 x, 1 y, 2 z) and 0 for the face at the axis's low
+        end, 1 for the high one. ``(1, 0)`` is the goal mouth (the plane ``y = r`` behind
+        the line).
+    """
+    lo, hi = goal._centre_box
+    p = np.asarray(outside_m, float)
+    below, above = lo - p, p - hi
+    gap = np.where(np.isfinite(np.maximum(below, above)), np.maximum(below, above), -np.inf)
+    axis = int(np.argmax(gap))
+    return axis, int(above[axis] > below[axis])
 
 
 def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:

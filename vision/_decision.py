@@ -104,9 +104,13 @@ def best_fit(fits: list[SegmentFit]) -> SegmentFit | None:
 
 
 def started_inside(fit: SegmentFit) -> bool:
-    """Whether a segment was already in the goal box at its first observation (its
-    "crossing" is that observation, not the ball's crossing of the line)."""
-    return fit.crossing_t_s is not None and fit.crossing_t_s <= fit.observed_s[0] + 1e-6
+    """Whether a segment began behind the line: in the goal box at its first observation
+    (its "crossing" is that observation), or entering the box other than through the goal
+    mouth (over its top or through its sides or back, where the net is: the segment began
+    after a contact in the goal, and its entry is the fit's extrapolation), not the ball's
+    crossing of the line."""
+    return fit.crossing_t_s is not None and (fit.crossing_t_s <= fit.observed_s[0] + 1e-6
+                                             or not fit.through_mouth)
 
 
 def decision_from_fit(fit: SegmentFit, v: Verdict, frame: int, decided_t_s: float,

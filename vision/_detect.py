@@ -30,6 +30,20 @@ ADAPTIVE = 0.25
 # Chroma threshold (|dU| + |dV|, grey levels): above compression's chroma noise near a moving
 # ball (8-16 measured at CRF 20-28), below a ball's colour against grass (40-60).
 CHROMA_T = 24.0
+# The frame's brightness relative to the background, on this grid of pixels (px): a camera's
+# gain, the sun behind a cloud, an auto-exposure step move the whole image by a common factor
+# faster than the background follows; differences are taken against the background so scaled.
+GAIN_GRID_PX = 24
+# The background is used as it is while the light's change moves the typical background
+# level by less than this fraction of the luma threshold: such a change is absorbed by the
+# threshold, and compressed video updates a slowly changing image block by block (static
+# blocks keep the old light for a while), so scaling the background would only make them
+# differ.
+GAIN_TOLERANCE = 0.5
+# Black's luma code: the judge's frames are limited-range video (ITU-R BT.601/709: black 16,
+# white 235), what H.264's yuv420p carries and OpenCV's YUV_I420 conversion gives. A change
+# of the light scales the gamma-encoded signal (a power law keeps ratios) above black.
+BLACK_DN = 16.0
 
 
 @dataclass
@@ -137,6 +151,8 @@ class BallDetector:
         self._sat8: np.ndarray | None = None  # chroma saturation of the background (half res)
         self._small8: list[np.ndarray] | None = None  # y, u, v at the search scale
         self._band = 0
+        self._gain_key: tuple | None = None
+        self._gain = 1.0
 
     # ------------------------------------------------------------------------ background
 
@@ -212,8 +228,23 @@ class BallDetector:
         cv2.accumulateWeighted(frame.v[h0:h1], self._bg[2][h0:h1], alpha, half)
         self._refresh(row0, row1)
 
+    def gain(self, frame: Frame) -> float:
+        """The frame's brightness over the background's (1.0 within ``GAIN_TOLERANCE``).
+
+        The median ratio of their luma above black (``BLACK_DN``) on a coarse grid: the
+        ball, players and shadows cover a small part of the frame, so the median is the
+        grass's and the goal's, which the light and the camera's gain scale together."""
+        key = (frame.index, frame.t_s, id(frame.y))
+        if self._gain_key == key:
+            return self._gain
+        g = GAIN_GRID_PX
+        gain = _gain_of(frame.y[g // 2::g, g // 2::g], self._bg8[0][g // 2::g, g // 2::g], 50,
+                        self.threshold)
+        self._gain_key, self._gain = key, gain
+        return gain
+
     def _visible_edges(self, frame: Frame, contour: np.ndarray, gx0: int, gy0: int,
-                       x0: int, y0: int, t_y: float, t_c: float):
+                       x0: int, y0: int, t_y: float, t_c: float, gain: float = 1.0):
         """Which outline points are the ball's true edge, and where that edge is.
 
         A point is the edge when the ball's colour just inside differs from the background
@@ -259,6 +290,10 @@ class BallDetector:
                       _remap(frame.v, half, shape))
         by, bu, bv = (_remap(bg[0], full, shape), _remap(bg[1], half, shape),
                       _remap(bg[2], half, shape))
+        if gain != 1.0:
+            # (The background as this frame's light shows it: chroma scales about grey.)
+            by = BLACK_DN + gain * (by - BLACK_DN)
+            bu, bv = 128.0 + gain * (bu - 128.0), 128.0 + gain * (bv - 128.0)
         dy, du, dv = fy - by, fu - bu, fv - bv
         i_in = int(np.argmin(np.abs(offsets + 1.5)))
         i_out = int(np.argmin(np.abs(offsets - 2.5)))
@@ -312,6 +347,7 @@ class BallDetector:
         else:
             u = cv2.resize(frame.u, size, interpolation=cv2.INTER_LINEAR)
             v = cv2.resize(frame.v, size, interpolation=cv2.INTER_LINEAR)
+        small = _scaled(small, self.gain(frame))
         # Scores in units of 1/64 of the thresholds (uint8 arithmetic throughout).
         sy = cv2.convertScaleAbs(cv2.absdiff(y, small[0]), alpha=64.0 / self.threshold)
         chroma = cv2.add(cv2.absdiff(u, small[1]), cv2.absdiff(v, small[2]))
@@ -380,10 +416,13 @@ class BallDetector:
             return None
         bg8 = self._bg8
         y = frame.y[y0:y1, x0:x1]
-        by = bg8[0][y0:y1, x0:x1]
         cs = (slice(y0 // 2, y1 // 2), slice(x0 // 2, x1 // 2))
-        chroma_half = cv2.add(cv2.absdiff(frame.u[cs], bg8[1][cs]),
-                              cv2.absdiff(frame.v[cs], bg8[2][cs]))
+        by = bg8[0][y0:y1, x0:x1]
+        # The light here: compressed video updates a slowly changing image block by block, so
+        # the window's own ratio to the background, not the whole frame's.
+        gain = _gain_of(y[1::3, 1::3], by[1::3, 1::3], 30, self.threshold)
+        by, bu, bv = _scaled((by, bg8[1][cs], bg8[2][cs]), gain)
+        chroma_half = cv2.add(cv2.absdiff(frame.u[cs], bu), cv2.absdiff(frame.v[cs], bv))
         size = (x1 - x0, y1 - y0)
         chroma = cv2.resize(chroma_half, size, interpolation=cv2.INTER_LINEAR)
         sat = cv2.resize(self._sat8[cs], size, interpolation=cv2.INTER_LINEAR)
@@ -532,7 +571,7 @@ class BallDetector:
             # At most 64 outline points: enough for a disc, and cheap.
             stride = max(1, len(pts) // 64)
             outline = contour[::stride]
-            found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c)
+            found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c, gain)
             reliable, located, edge = found if found is not None else (None, None, None)
             # The edge is located on profiles 4 px either side of the outline: a ball of
             # fewer than 8 px in radius has no clean profile that long (its far side is in
@@ -565,6 +604,40 @@ class BallDetector:
         return Blob(u=gx0 + cx, v=gy0 + cy, radius_px=radius, length_px=length,
                     angle_rad=angle, area_px=area, fill=fill, contrast=contrast,
                     clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
+
+
+def _scaled(planes, gain: float):
+    """Background planes ``(y, u, v)`` (uint8) as a frame ``gain`` times as bright shows
+    them: luma scaled above black, chroma about grey (128)."""
+    if gain == 1.0:
+        return planes
+    y, u, v = planes
+    return (cv2.convertScaleAbs(y, alpha=gain, beta=BLACK_DN * (1.0 - gain)),
+            cv2.convertScaleAbs(u, alpha=gain, beta=128.0 * (1.0 - gain)),
+            cv2.convertScaleAbs(v, alpha=gain, beta=128.0 * (1.0 - gain)))
+
+
+def _gain_of(y: np.ndarray, by: np.ndarray, least: int, threshold: float) -> float:
+    """The median ratio of a frame's luma to the background's above black; 1.0 where that
+    changes the typical background level by less than ``GAIN_TOLERANCE`` of the luma
+    ``threshold``, or with fewer than ``least`` pixels bright enough to say."""
+    fy = y.astype(np.float32) - BLACK_DN
+    bg = by.astype(np.float32) - BLACK_DN
+    ok = bg > 16.0  # (dark pixels say little about a ratio)
+    if int(np.count_nonzero(ok)) < least:
+        return 1.0
+    level = bg[ok]
+    gain = float(np.clip(_median_of(np.maximum(fy[ok], 0.0) / level), 0.25, 4.0))
+    change = abs(gain - 1.0) * float(np.mean(level))
+    return 1.0 if change < GAIN_TOLERANCE * threshold else gain
+
+
+def _median_of(values: np.ndarray) -> float:
+    # (np.median's own overhead is tens of microseconds; a sort of a few thousand values is
+    # less.)
+    v = np.sort(values)
+    n = len(v)
+    return 0.5 * float(v[(n - 1) // 2] + v[n // 2])
 
 
 def pixel_median(planes: list[np.ndarray]) -> np.ndarray:
