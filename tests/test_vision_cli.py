@@ -123,12 +123,8 @@ def test_render_a_given_track_and_bad_flags(tmp_path, capsys):
         assert code == 2 and message in err, err
 
 
-def test_judge_delivers_the_goal_to_the_wristband(tmp_path, capsys):
-    from vision import make_scene, render_scene
-
-    scene = make_scene("shot", seed=11, speed_mps=22.0, target_xz=(1.2, 0.9), cams=2,
-                       fps=120.0, image_size=(480, 270))
-    render_scene(scene, tmp_path / "clip", supersample=1)
+def test_judge_delivers_the_goal_to_the_wristband(tmp_path, capsys, vision_goal_clip):
+    _, clip = vision_goal_clip
     sim = subprocess.Popen([sys.executable, "-m", "device._cli", "band", "sim",
                             "--baud", "0", "--pairing", "--state", str(tmp_path / "eeprom.json")],
                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
@@ -139,7 +135,6 @@ def test_judge_delivers_the_goal_to_the_wristband(tmp_path, capsys):
         code, _, err = run(capsys, "band", "pair", "--port", port, "--key-out", str(key), *state)
         assert code == 0, err
         log = tmp_path / "log.jsonl"
-        clip = tmp_path / "clip"
         code, out, err = run(capsys, "judge", "--calibration", str(clip / "calib.json"),
                              "--video", str(clip / "cam0.mp4"), "--video",
                              str(clip / "cam1.mp4"), "--port", port, "--key", str(key),

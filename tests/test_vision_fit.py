@@ -32,9 +32,11 @@ def _cams():
 
 
 def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None,
-             end_knot=None):
+             end_knot=None, seen_by=None):
     cam_i, ts, uv, sig, rad, srad = [], [], [], [], [], []
     for k, cam in enumerate(cams):
+        if seen_by is not None and k not in seen_by:
+            continue
         p = path.position_at(times)
         depth = p @ cam.R[2] + cam.tvec[2]
         cam_i += [k] * len(times)
@@ -172,7 +174,9 @@ def test_knot_pins_a_one_camera_segment_after_a_contact():
     truth = law10_truth(path, GOAL)
     assert truth.goal
     times = np.arange(0.0, 0.14, 1 / FPS)
-    stack = CameraStack.from_cameras(cams[1:])
+    # (Both cameras in the stack, observations from the second only: the same problem as a
+    # one-camera stack, and the same compiled fit as the other tests.)
+    stack = CameraStack.from_cameras(cams)
     p0, v0 = path.state_at(times[0])
     theta0 = initial_theta(False, p0 + np.array([0.1, 0.1, -0.05]), v0 * 0.95)
     errors = {}
@@ -181,8 +185,8 @@ def test_knot_pins_a_one_camera_segment_after_a_contact():
     for name, knots in (("none", (None, None)),
                         ("knot", ((0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2), None)),
                         ("both", ((0.0, y0[:3] + 0.002, np.eye(3) * 0.003**2), end))):
-        data = _observe(path, cams[1:], times, 0.5, np.random.default_rng(7), fitter.max_obs,
-                        knot=knots[0], end_knot=knots[1])
+        data = _observe(path, cams, times, 0.5, np.random.default_rng(7), fitter.max_obs,
+                        knot=knots[0], end_knot=knots[1], seen_by=(1,))
         r = fit_segment(fitter.air, theta0, AERO, stack, data)
         r = type(r)(*(np.asarray(v) for v in r))
         fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, t_end, times[-1], np.full(len(times),

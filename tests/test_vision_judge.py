@@ -17,23 +17,20 @@ SIZE = (480, 270)
 
 
 @pytest.fixture(scope="module")
-def clips(tmp_path_factory):
+def clips(tmp_path_factory, vision_goal_clip):
     root = tmp_path_factory.mktemp("clips")
-    out = {}
-    scenes = {
-        "goal": make_scene("shot", seed=11, speed_mps=22.0, target_xz=(1.2, 0.9), cams=2,
-                           fps=FPS, image_size=SIZE),
-        "short": make_scene("stopped", seed=12, margin_m=-0.08, speed_mps=3.0, cams=2,
-                            fps=FPS, image_size=SIZE, keeper=False),
-    }
-    for name, scene in scenes.items():
-        render_scene(scene, root / name, supersample=1)
-        out[name] = root / name
-    # An empty scene: the same cameras and look, the ball far out of every view.
-    scene = scenes["goal"]
+    goal_scene, goal = vision_goal_clip
+    out = {"goal": goal}
+    short = make_scene("stopped", seed=12, margin_m=-0.08, speed_mps=3.0, cams=2, fps=FPS,
+                       image_size=SIZE, keeper=False)
+    render_scene(short, root / "short", supersample=1)
+    out["short"] = root / "short"
+    # An empty scene: the same cameras and look, the ball far out of every view; a quarter
+    # of a second (the background takes the first 33 frames' fifth ones, then nothing moves).
+    scene = goal_scene
     far = BallPath(scene.path.t_s, scene.path.position_m + np.array([0.0, -80.0, 0.0]),
                    scene.path.velocity_mps, scene.path.spin_radps, scene.path.segment)
-    render_scene(replace(scene, path=far), root / "empty", supersample=1)
+    render_scene(replace(scene, path=far, duration_s=0.25), root / "empty", supersample=1)
     out["empty"] = root / "empty"
     return out
 

@@ -73,10 +73,13 @@ def test_ground_bounce_restitution():
     assert path.t_s[k - 1] == path.t_s[k]
     assert v_out[2] == pytest.approx(-GROUND_RESTITUTION * v_in[2], rel=1e-9)
     aero = Aero(radius_m=R, mass_kg=0.43)
-    import jax.numpy as jnp
+    import jax
+
+    # (Compiled once: DOP853 calls it thousands of times.)
+    field = jax.jit(lambda y: aero.vector_field(0.0, y))
 
     def rhs(t, y):
-        return np.asarray(aero.vector_field(0.0, jnp.asarray(y)))
+        return np.asarray(field(y))
 
     def ground(t, y):
         return y[2] - R
