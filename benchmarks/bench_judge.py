@@ -169,6 +169,34 @@ def judge_clip(clip: Path, method: str = "lm"):
     return decisions, instants, wall, judge
 
 
+def judge_row(clip: Path, group: str, family: str, seed: int, name: str, truth: dict,
+              cameras: int, fps: float, decoys: bool) -> dict:
+    """Judge one kept clip and score it against its truth (one printed line, one row)."""
+    decisions, instants, wall, judge = judge_clip(clip)
+    row = {"group": group, "family": family, "seed": seed, "scene": name,
+           "decoys": decoys, "cameras": cameras, "fps": fps,
+           "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
+           "steady_instants_per_s": judge.steady_per_s,
+           "ray_rejects": judge.tracker.ray_rejects,
+           "fit_s": judge.fit_seconds, "fits": judge.fits,
+           "cpu_ms_per_instant": 1000 * judge.cpu_s / instants,
+           "main_cpu_ms_per_instant": 1000 * judge.main_cpu_s / instants,
+           "load": os.getloadavg()[0]}
+    row.update(score(truth, decisions, fps))
+    row.update(detector_errors(clip, judge))
+    err = row.get("crossing_error_m")
+    print(f"{group:10s} {name:28s} truth {'G' if truth['goal'] else '-'} "
+          f"{truth['margin_m'] * 1000:+8.1f} mm  judged {row['verdict']:9s} "
+          f"{row.get('judged_margin_m', math.nan) * 1000:+8.1f} ± "
+          f"{row.get('judged_sigma_m', math.nan) * 1000:5.1f} mm  "
+          f"{'ok ' if row['correct'] else 'BAD'} "
+          f"cross {'' if err is None else f'{err * 1000:6.1f} mm'} "
+          f"lat {row.get('latency_frames', '')} "
+          f"{row['instants_per_s']:6.1f} inst/s cpu {row['cpu_ms_per_instant']:.2f} ms",
+          flush=True)
+    return row
+
+
 def detector_errors(clip: Path, judge) -> dict:
     """The followed ball's blobs against the rendered truth: centre errors (px) and the ratio
     of the measured radius to the true one, per blob."""
@@ -285,7 +313,23 @@ def main() -> int:
                          "two versions of vision on the same kept clips")
     ap.add_argument("--no-methods", action="store_true",
                     help="skip the LM against L-BFGS comparison (L-BFGS compiles for minutes)")
+    ap.add_argument("--clip", type=Path, action="append", default=[],
+                    help="judge and score this rendered clip (a directory with calib.json, "
+                         "the videos and truth.json) instead of the plan; repeatable")
     args = ap.parse_args()
+    if args.clip:
+        rows = []
+        for clip in args.clip:
+            truth = json.loads((clip / "truth.json").read_text())
+            calib = load_calibration(clip / "calib.json")
+            group = (f"{len(calib.cameras)}cam-{calib.cameras[0].fps:.0f}"
+                     if "stress" not in truth["scene"] else "stress-240")
+            rows.append(judge_row(clip, group, truth["scene"].split("-")[0], 0, truth["scene"],
+                                  truth, len(calib.cameras), calib.cameras[0].fps, False))
+        report(rows)
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1))
+        return 0
     root = args.keep or Path(tempfile.mkdtemp(prefix="bench-judge-"))
     root.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -313,31 +357,11 @@ def main() -> int:
                   flush=True)
             continue
         truth = json.loads((clip / "truth.json").read_text())
-        decisions, instants, wall, judge = judge_clip(clip)
-        row = {"group": group, "family": family, "seed": seed, "scene": scene.name,
-               "decoys": decoys, "cameras": len(scene.cameras), "fps": scene.cameras[0].fps,
-               "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
-               "steady_instants_per_s": judge.steady_per_s,
-               "ray_rejects": judge.tracker.ray_rejects,
-               "fit_s": judge.fit_seconds, "fits": judge.fits,
-               "cpu_ms_per_instant": 1000 * judge.cpu_s / instants,
-               "main_cpu_ms_per_instant": 1000 * judge.main_cpu_s / instants,
-               "load": os.getloadavg()[0]}
-        row.update(score(truth, decisions, scene.cameras[0].fps))
-        row.update(detector_errors(clip, judge))
+        row = judge_row(clip, group, family, seed, scene.name, truth, len(scene.cameras),
+                        scene.cameras[0].fps, decoys)
         if family == "seed-kick":
             row["seed_speed_mps"] = kwargs["speed_mps"]
         rows.append(row)
-        err = row.get("crossing_error_m")
-        print(f"{group:10s} {scene.name:28s} truth {'G' if truth['goal'] else '-'} "
-              f"{truth['margin_m'] * 1000:+8.1f} mm  judged {row['verdict']:9s} "
-              f"{row.get('judged_margin_m', math.nan) * 1000:+8.1f} ± "
-              f"{row.get('judged_sigma_m', math.nan) * 1000:5.1f} mm  "
-              f"{'ok ' if row['correct'] else 'BAD'} "
-              f"cross {'' if err is None else f'{err * 1000:6.1f} mm'} "
-              f"lat {row.get('latency_frames', '')} "
-              f"{row['instants_per_s']:6.1f} inst/s cpu {row['cpu_ms_per_instant']:.2f} ms",
-              flush=True)
     if args.alone:
         for group in dict.fromkeys(r["group"] for r in rows):
             rs = [r for r in rows if r["group"] == group]
