@@ -223,6 +223,46 @@ def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before()
     assert d.t_s == 0.421 and d.extra["crossing_observed"] is False
 
 
+def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():
+    from vision._crossing import entry_face
+    from vision._decision import started_inside
+
+    # Just before the line between the posts the box is entered through the goal mouth; above
+    # the bar's top, beside the post or behind the net, through its other faces.
+    r, top = GOAL.ball_radius_m, GOAL.top_m - GOAL.ball_radius_m
+    assert entry_face(GOAL, (0.5, r - 0.01, 1.0)) == (1, 0)
+    assert entry_face(GOAL, (0.5, 1.0, top + 0.01)) == (2, 1)
+    assert entry_face(GOAL, (-GOAL.outer_half_width_m, 1.0, 1.0)) == (0, 0)
+    assert entry_face(GOAL, (0.5, GOAL.depth_m, 1.0)) == (1, 1)
+    # A ball behind the line coming down from the roof net (after a contact in the goal):
+    # its fitted path enters the box through its top, after the first observation. The
+    # whole ball was behind the line all along; that is no crossing of it.
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    y0 = np.array([1.9, 1.6, top + 0.08, -0.5, -1.0, -2.5, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=0.2)
+    assert not path.contacts
+    times = np.arange(0.0, 0.12, 1 / FPS)
+    obs = _observe(path, cams, times, 0.4, np.random.default_rng(4), fitter.max_obs)
+    r_fit = fit_segment(fitter.air, initial_theta(False, y0[:3], y0[3:6]), AERO,
+                        CameraStack.from_cameras(cams), obs)
+    r_fit = type(r_fit)(*(np.asarray(v) for v in r_fit))
+    fit = assess(r_fit, GOAL, 1, 0, False, 0.0, 0.0, times[-1], times[-1],
+                 np.full(2 * len(times), 0.4))
+    assert fit.crossing_t_s is not None and fit.crossing_t_s > times[0] + 0.01
+    assert fit.margin_m > 0.0 and not fit.through_mouth and started_inside(fit)
+    # The same fit of a ball coming over the line in front of it is a crossing.
+    y1 = np.array([0.5, -0.6, 1.0, 0.0, 12.0, 0.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y1, duration_s=0.2)
+    obs = _observe(path, cams, times, 0.4, np.random.default_rng(4), fitter.max_obs)
+    r_fit = fit_segment(fitter.air, initial_theta(False, y1[:3], y1[3:6]), AERO,
+                        CameraStack.from_cameras(cams), obs)
+    r_fit = type(r_fit)(*(np.asarray(v) for v in r_fit))
+    fit = assess(r_fit, GOAL, 1, 0, False, 0.0, 0.0, times[-1], times[-1],
+                 np.full(2 * len(times), 0.4))
+    assert fit.crossing_t_s is not None and fit.through_mouth and not started_inside(fit)
+
+
 def test_segments_join_only_where_one_ball_could_have_moved():
     from vision._judge import segments_join
     from vision._reconstruct import Point3
