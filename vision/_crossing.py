@@ -1,12 +1,13 @@
 """Where and when the ball crossed, from a segment's physics fit, with its uncertainty.
 
 A fitted segment (:mod:`vision._fit`) is a continuous path between the observations: the
-whole-ball crossing (the centre entering the goal box of :class:`~vision._goal.GoalFrame`) is
-located on it between frames, and the segment's margin is the deepest the centre got into
-that box. Their uncertainties come from the fit's covariance through the path's
-sensitivities (forward-mode derivatives carried through the integrator), with the crossing
-time's own sensitivity (``dt* = -dy / v_y``) included, plus a floor for what the fit cannot
-see: the calibration's and the detector's systematic errors.
+whole-ball crossing (the centre entering the goal box of :class:`~vision._goal.GoalFrame`
+through the goal mouth; an entry through another face is no crossing of the line, see
+:attr:`SegmentFit.through_mouth`) is located on it between frames, and the segment's margin
+is the deepest the centre got into that box. Their uncertainties come from the fit's
+covariance through the path's sensitivities (forward-mode derivatives carried through the
+integrator), with the crossing time's own sensitivity (``dt* = -dy / v_y``) included, plus a
+floor for what the fit cannot see: the calibration's and the detector's systematic errors.
 """
 
 from __future__ import annotations
