@@ -183,8 +183,8 @@ def decide(sol, scenario: Scenario, t_max_s=None, whole_flight: bool = True
                        sol.end_state[:, 1])
     if not whole_flight:
         outcome = _contact_free_outcome(crossed, position, velocity, accel, gap, scenario)
-        clear = jnp.ones_like(crossed)
-        return _outputs(outcome, margin, crossed, position, sol, gap, clear)
+        return _outputs(outcome, margin, crossed, position, sol.plane_t_s[:, 0], sol.end_t_s,
+                        gap, jnp.zeros_like(crossed))
     t_max = jnp.asarray(jnp.inf if t_max_s is None else t_max_s, state.dtype)
     clear, inside = clear_of_contacts(position, velocity, accel, sol.plane_t_s[:, 0], gap,
                                       wall_state, scenario, t_max)
@@ -195,19 +195,36 @@ def decide(sol, scenario: Scenario, t_max_s=None, whole_flight: bool = True
         scenario.frame.side_net_x_m)
     outcome = jnp.select([~clear, inside, beside],
                          [Outcome.SHORT, Outcome.GOAL, Outcome.WIDE], Outcome.OVER)
-    return _outputs(outcome, margin, crossed, position, sol, gap, clear)
+    return _outputs(outcome, margin, crossed, position, sol.plane_t_s[:, 0], sol.end_t_s, gap,
+                    ~clear)
 
 
-def _outputs(outcome, margin, crossed, position, sol, gap, clear):
+def _outputs(outcome, margin, crossed, position, crossing_t_s, end_t_s, gap, whole
+             ) -> dict[str, Float[Array, " L"]]:
+    """The outputs (:data:`kickopt._sweep.OUTPUTS`) of ``L`` flights, contact-free
+    (:func:`decide`) or whole (:func:`whole_outputs`).
+
+    Arguments:
+        outcome, margin: each flight's outcome code and margin, m.
+        crossed: whether it crossed the goal plane.
+        position: the ball centre there (anything where not crossed), ``(L, 3)``.
+        crossing_t_s, end_t_s: the time of that crossing and of the flight's end, s: the
+            flight time is the first where it crossed, else the second.
+        gap: the wall's clearance, m.
+        whole: whether the whole flight gives (or is to give) the outputs.
+
+    Returns:
+        The outputs, each ``(L,)``.
+    """
     nan = jnp.asarray(jnp.nan, position.dtype)
     return {
         "outcome": outcome.astype(jnp.int8),
         "margin_m": margin,
         "crossing_x_m": jnp.where(crossed, position[:, 0], nan),
         "crossing_z_m": jnp.where(crossed, position[:, 2], nan),
-        "flight_time_s": jnp.where(crossed, sol.plane_t_s[:, 0], sol.end_t_s),
+        "flight_time_s": jnp.where(crossed, crossing_t_s, end_t_s),
         "wall_clearance_m": gap,
-        "whole_flight": (~clear).astype(jnp.int8),
+        "whole_flight": whole.astype(jnp.int8),
     }
 
 
@@ -279,13 +296,5 @@ def whole_outputs(ends, scenario: Scenario) -> dict[str, Float[Array, " N"]]:
     outcome = jax.vmap(lambda c, d, line: classify_flight(
         _Judged(contact_surface=c, decision=d, line_state=line), scenario))(
             surfaces, ends.decision, line_state)
-    nan = jnp.asarray(jnp.nan, state.dtype)
-    return {
-        "outcome": outcome.astype(jnp.int8),
-        "margin_m": margin,
-        "crossing_x_m": jnp.where(crossed, position[:, 0], nan),
-        "crossing_z_m": jnp.where(crossed, position[:, 2], nan),
-        "flight_time_s": jnp.where(crossed, ends.plane_t_s[:, 0], ends.t_s),
-        "wall_clearance_m": gap,
-        "whole_flight": jnp.ones(crossed.shape, jnp.int8),
-    }
+    return _outputs(outcome, margin, crossed, position, ends.plane_t_s[:, 0], ends.t_s, gap,
+                    jnp.ones_like(crossed))

@@ -22,14 +22,18 @@ def test_lanes_field_is_the_vector_field():
     models = [ko.Aero(), ko.Aero(wind_mps=(2.0, -3.0, 0.5), cd_scale=1.2, cl_scale=0.7),
               ko.Aero(drag=ko.ConstantDrag(), lift=ko.ConstantLift()), ko.SeedCorner(),
               ko.Vacuum()]
+    # Jitted: op by op, every small operation is compiled on its own (twice as long).
+    fields = eqx.filter_jit(lambda m, y: jax.vmap(lambda y: m.vector_field(0.0, y))(y))
+    lanes_fields = eqx.filter_jit(lambda m, y: jnp.stack(m.lanes_field(jnp.float64)(y), -1))
     for model in models:
-        want = jax.vmap(lambda y, m=model: m.vector_field(0.0, y))(jnp.asarray(states))
-        got = jnp.stack(model.lanes_field(jnp.float64)(lanes), -1)
+        want = fields(model, jnp.asarray(states))
+        got = lanes_fields(model, lanes)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     # One model per lane (a swept wind and C_D factor).
     batched = ko.Aero(wind_mps=jnp.asarray(wind), cd_scale=jnp.linspace(0.5, 1.5, 64))
-    got = jnp.stack(batched.lanes_field(jnp.float64)(lanes), -1)
-    want = jax.vmap(lambda w, c, y: ko.Aero(wind_mps=w, cd_scale=c).vector_field(0.0, y))(
+    got = lanes_fields(batched, lanes)
+    want = jax.jit(jax.vmap(
+        lambda w, c, y: ko.Aero(wind_mps=w, cd_scale=c).vector_field(0.0, y)))(
         jnp.asarray(wind), jnp.linspace(0.5, 1.5, 64), jnp.asarray(states))
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
@@ -106,9 +110,12 @@ def test_the_frame_bound_skips_only_flights_clear_of_the_frame():
     velocity = np.stack([rng.normal(0, 8, n), rng.uniform(0.3, 30, n), rng.normal(0, 5, n)], -1)
     accel = rng.normal(0, 10, (n, 3))
     p, v, a = (jnp.asarray(x) for x in (position, velocity, accel))
-    near = np.asarray(_decide.may_touch_frame(p, v, a, scenario))
+    # Each jitted (one program each: op by op, every small operation compiled on its own,
+    # this took three times as long).
+    near = np.asarray(jax.jit(lambda p, v, a: _decide.may_touch_frame(p, v, a, scenario))(
+        p, v, a))
     r = float(scenario.ball_radius_m)
-    distance = np.asarray(jax.vmap(
-        lambda p, v, a: _outcome.woodwork_distance(p, v, scenario, a))(p, v, a))
+    distance = np.asarray(jax.jit(jax.vmap(
+        lambda p, v, a: _outcome.woodwork_distance(p, v, scenario, a)))(p, v, a))
     assert not np.any(~near & (distance < r))  # never skips a touch
     assert 0.1 < near.mean() < 0.9  # and does skip
