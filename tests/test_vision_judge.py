@@ -3,7 +3,7 @@ line protocol, the durable log, the track output, and broken input."""
 
 import csv
 import json
-import os
+import random
 from dataclasses import replace
 
 import numpy as np
@@ -132,10 +132,13 @@ def test_broken_input(clips, capsys, tmp_path):
     # A file that is not there, and one that is not a video.
     code, _, err = judge(capsys, clip, videos=[tmp_path / "nope.mp4", cam1])
     assert code == 2 and "no such file" in one_error(err)
+    # Noise: one file FFmpeg cannot open, one in which its probe finds an H.263 stream
+    # without a picture size (about one in 7,000 of such files: os.urandom once met it).
     junk = tmp_path / "junk.mp4"
-    junk.write_bytes(os.urandom(5000))
-    code, _, err = judge(capsys, clip, videos=[junk, cam1])
-    assert code == 2 and "cannot be opened as a video" in one_error(err)
+    for seed in (0, 7847):
+        junk.write_bytes(random.Random(seed).randbytes(5000))
+        code, _, err = judge(capsys, clip, videos=[junk, cam1])
+        assert code == 2 and "cannot be opened as a video" in one_error(err), seed
     # A calibration whose image size is not the video's.
     calib = json.loads((clip / "calib.json").read_text())
     calib["cameras"][0]["image_size"] = [640, 360]

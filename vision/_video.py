@@ -98,6 +98,11 @@ class FileSource:
         self.stream.thread_type = "AUTO"
         ctx = self.stream.codec_context
         width, height = ctx.width, ctx.height
+        if width <= 0 or height <= 0:
+            # (FFmpeg's probe finds a stream in some files of noise, without a picture size.)
+            self.container.close()
+            raise VideoError(f"video {path}: cannot be opened as a video (its video stream "
+                             f"has no picture size)")
         if (width, height) != camera.image_size:
             self.container.close()
             raise VideoError(f"video {path} is {width}x{height} but calibration camera "
