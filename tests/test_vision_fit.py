@@ -239,27 +239,23 @@ def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():
     # whole ball was behind the line all along; that is no crossing of it.
     cams = _cams()
     fitter = SegmentFitter(cams, GOAL, "football")
-    y0 = np.array([1.9, 1.6, top + 0.08, -0.5, -1.0, -2.5, 0.0, 0.0, 0.0])
-    path = build_path("football", GOAL, y0, duration_s=0.2)
-    assert not path.contacts
     times = np.arange(0.0, 0.12, 1 / FPS)
-    obs = _observe(path, cams, times, 0.4, np.random.default_rng(4), fitter.max_obs)
-    r_fit = fit_segment(fitter.air, initial_theta(False, y0[:3], y0[3:6]), AERO,
-                        CameraStack.from_cameras(cams), obs)
-    r_fit = type(r_fit)(*(np.asarray(v) for v in r_fit))
-    fit = assess(r_fit, GOAL, 1, 0, False, 0.0, 0.0, times[-1], times[-1],
-                 np.full(2 * len(times), 0.4))
+
+    def fitted(y0):
+        path = build_path("football", GOAL, y0, duration_s=0.2)
+        obs = _observe(path, cams, times, 0.4, np.random.default_rng(4), fitter.max_obs)
+        r_fit = fit_segment(fitter.air, initial_theta(False, y0[:3], y0[3:6]), AERO,
+                            CameraStack.from_cameras(cams), obs)
+        r_fit = type(r_fit)(*(np.asarray(v) for v in r_fit))
+        return path, assess(r_fit, GOAL, 1, 0, False, 0.0, 0.0, times[-1], times[-1],
+                            np.full(2 * len(times), 0.4))
+
+    path, fit = fitted(np.array([1.9, 1.6, top + 0.08, -0.5, -1.0, -2.5, 0.0, 0.0, 0.0]))
+    assert not path.contacts
     assert fit.crossing_t_s is not None and fit.crossing_t_s > times[0] + 0.01
     assert fit.margin_m > 0.0 and not fit.through_mouth and started_inside(fit)
     # The same fit of a ball coming over the line in front of it is a crossing.
-    y1 = np.array([0.5, -0.6, 1.0, 0.0, 12.0, 0.0, 0.0, 0.0, 0.0])
-    path = build_path("football", GOAL, y1, duration_s=0.2)
-    obs = _observe(path, cams, times, 0.4, np.random.default_rng(4), fitter.max_obs)
-    r_fit = fit_segment(fitter.air, initial_theta(False, y1[:3], y1[3:6]), AERO,
-                        CameraStack.from_cameras(cams), obs)
-    r_fit = type(r_fit)(*(np.asarray(v) for v in r_fit))
-    fit = assess(r_fit, GOAL, 1, 0, False, 0.0, 0.0, times[-1], times[-1],
-                 np.full(2 * len(times), 0.4))
+    _, fit = fitted(np.array([0.5, -0.6, 1.0, 0.0, 12.0, 0.0, 0.0, 0.0, 0.0]))
     assert fit.crossing_t_s is not None and fit.through_mouth and not started_inside(fit)
 
 
