@@ -178,6 +178,44 @@ def read_tracks(path: str, segment: int | None = None,
     return tracks
 
 
+# A sample whose centre is this far (or 3 of its sigmas, whichever is more) above the ball's
+# radius is off the ground, m. A flight that never rises 3 cm lasts under 0.16 s
+# (2 sqrt(2 h / g)): too short to tell the model anything.
+GROUND_CLEARANCE_M = 0.03
+# Fewer samples than this (or 5 %) above the clearance are outliers of a roll, not a flight.
+GROUND_OUTLIERS = 3
+# Samples less certain than this (one camera's depth, m) cannot tell a roll from a flight.
+GROUND_SIGMA_M = 0.05
+
+
+def on_the_ground(track: Track, radius_m: float, noise_m: float | None = None) -> bool:
+    """Whether a track stays on the ground throughout: a roll, a slide or a ball at rest
+    (e.g. a segment of ``kickopt judge --track`` before a keeper stops the ball), which the
+    flight model (no ground in it) cannot describe.
+
+    Arguments:
+        track: the track.
+        radius_m: the ball's radius, m (the height of its centre on the ground).
+        noise_m: the measurement noise (1 sd, m) where the track has no ``sigma_m``.
+
+    Returns:
+        True where the samples certain enough to tell (sigma at most
+        :data:`GROUND_SIGMA_M`; at least :data:`MIN_SAMPLES` of them) have their centre within
+        max(:data:`GROUND_CLEARANCE_M`, 3 sigma) of ``radius_m`` above the ground, all but
+        fewer than :data:`GROUND_OUTLIERS` (or 5 %) of them.
+    """
+    n = track.t_s.size
+    sigma = (track.sigma_m if track.sigma_m is not None
+             else np.full(n, 0.0 if noise_m is None else noise_m))
+    sure = sigma <= GROUND_SIGMA_M
+    if np.count_nonzero(sure) < MIN_SAMPLES:
+        return False
+    height = track.position_m[sure, 2] - radius_m
+    off = np.count_nonzero(height > np.maximum(GROUND_CLEARANCE_M, 3.0 * sigma[sure]))
+    # A 3-sigma outlier or two is noise: a flight has a run of samples off the ground.
+    return bool(off < max(GROUND_OUTLIERS, 0.05 * height.size))
+
+
 def track_positions(
     model: AbstractModel, y0: Float[Array, 9], times_s: Float[Array, " N"], substeps: int
 ) -> Float[Array, "N 3"]:

@@ -90,15 +90,34 @@ def _write(path, track, header="t,x,y,z"):
     path.write_text("\n".join(rows) + "\n")
 
 
+def _roll(rng, n=40, t0_s=1.2, noise_m=0.01, radius_m=0.11):
+    """A ball rolling at 4 m/s on the ground (its centre at the radius), as measured."""
+    t = t0_s + 0.01 * np.arange(n)
+    p = np.stack([np.full(n, 2.0), 4.0 * (t - t0_s), np.full(n, radius_m)], axis=1)
+    return _fit.Track(t, p + rng.normal(0.0, noise_m, p.shape), None, "roll")
+
+
 def test_cli_fit_writes_a_model_file_that_simulate_uses(capsys, tmp_path):
     rng = np.random.default_rng(5)
     csv = tmp_path / "track.csv"
-    _write(csv, _track(ko.Aero(cd_scale=1.15), KICKS[0], rng, 0.01))
+    flight = _track(ko.Aero(cd_scale=1.15), KICKS[0], rng, 0.01)
+    # A judge track's segments: the flight, then the ball rolling on after it landed, which
+    # is no flight: left out, and said so (fitted as one, it gave spins of 10^5 rev/s).
+    roll = _roll(rng)
+    rows = ["t,x,y,z,segment"] + [
+        f"{t:.6f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},{seg}"
+        for seg, track in enumerate((flight, roll))
+        for t, p in zip(track.t_s, track.position_m, strict=True)]
+    csv.write_text("\n".join(rows) + "\n")
     model_file = tmp_path / "model.json"
     code, out, err = run(capsys, "fit", str(csv), "--noise", "0.01", "--out", str(model_file),
                          "--json")
     assert code == 0, err
     report = json.loads(out)
+    assert [t["name"] for t in report["tracks"]] == [f"{csv} segment 0"]
+    assert report["skipped"] == [{"name": f"{csv} segment 1", "reason": (
+        "on the ground throughout (a roll or a ball at rest, which the flight model does "
+        "not describe)")}]
     for key in ("cd_scale", "cl_scale", "speed_mps", "sidespin_rps", "residual_rms_m",
                 "tracks", "fit_quality"):
         assert key in report, key
@@ -163,3 +182,31 @@ def test_judge_tracks_are_read_segment_by_segment(tmp_path):
     np.testing.assert_allclose(track.sigma_m, 0.004)
     with pytest.raises(ValueError, match="segment 1: 3 samples"):
         _fit.read_tracks(str(path))
+
+
+def test_a_roll_or_a_ball_at_rest_is_not_a_flight(capsys, tmp_path):
+    rng = np.random.default_rng(8)
+    radius = float(ko.Aero().radius_m)
+    roll = _roll(rng, radius_m=radius)
+    assert _fit.on_the_ground(roll, radius, noise_m=0.01)
+    # A hop of 5 cm off the ground in its middle (0.2 s of flight) is a flight ...
+    hop = roll.position_m.copy()
+    hop[15:25, 2] += 0.05
+    assert not _fit.on_the_ground(roll._replace(position_m=hop), radius, noise_m=0.01)
+    # ... but not where the samples are too uncertain to tell; a stray sample is noise.
+    assert _fit.on_the_ground(roll._replace(position_m=hop, sigma_m=np.full(40, 0.03)), radius)
+    stray = roll.position_m.copy()
+    stray[[5, 30], 2] += 0.2
+    assert _fit.on_the_ground(roll._replace(position_m=stray), radius, noise_m=0.01)
+    vague = np.full(40, 0.5)
+    assert not _fit.on_the_ground(roll._replace(sigma_m=vague), radius)
+    # A futsal ball's centre rolls lower than a football's: the radius decides, not a height.
+    assert not _fit.on_the_ground(roll, radius - 0.05, noise_m=0.01)
+    path = tmp_path / "judge.csv"
+    path.write_text("t,x,y,z,segment,uncertainty_m\n" + "".join(
+        f"{t:.3f},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f},{seg},0.01\n"
+        for seg in (0, 1) for t, p in zip(roll.t_s + 2 * seg, roll.position_m, strict=True)))
+    code, out, err = run(capsys, "fit", str(path), "--json")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"no flight in the air to fit: {path} segment 0, {path} segment 1 stay on the " \
+        "ground" in err

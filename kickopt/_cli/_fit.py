@@ -143,12 +143,29 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"{quote(path)} is not a file")
     model = _model(args)
 
-    from .._fit import fit, read_tracks
+    from .._fit import GROUND_CLEARANCE_M, MIN_SAMPLES, fit, on_the_ground, read_tracks
     from .._model_file import save_model_file
 
     try:
-        skipped: list[str] = []
-        tracks = [t for path in args.tracks for t in read_tracks(path, args.segment, skipped)]
+        short: list[str] = []
+        read = [t for path in args.tracks for t in read_tracks(path, args.segment, short)]
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    skipped = [{"name": name, "reason": f"under {MIN_SAMPLES} samples"} for name in short]
+    # A roll or a ball at rest (judge tracks have them before and after contacts) is no
+    # flight: fitted as one it gives nonsense spins, so it is left out and said so.
+    radius_m = float(model.radius_m)
+    grounded = [t for t in read if on_the_ground(t, radius_m, args.noise)]
+    skipped += [{"name": t.name, "reason": "on the ground throughout (a roll or a ball at "
+                 "rest, which the flight model does not describe)"} for t in grounded]
+    tracks = [t for t in read if all(t is not g for g in grounded)]
+    if not tracks:
+        names = ", ".join(t.name for t in grounded[:3]) + (", ..." if len(grounded) > 3 else "")
+        raise CliError(f"no flight in the air to fit: {names} "
+                       f"{'stays' if len(grounded) == 1 else 'stay'} on the ground "
+                       f"throughout (centre within {100 * GROUND_CLEARANCE_M:.0f} cm of the "
+                       f"ball's radius, {100 * radius_m:.1f} cm): a roll or a ball at rest")
+    try:
         result = fit(tracks, model, free=free, noise_m=args.noise, method=args.method)
     except ValueError as exc:
         raise CliError(str(exc)) from None
@@ -216,8 +233,8 @@ def _print(report, result, args) -> None:
     for c in report["correlations"][:3]:
         print(f"note: {c['a']} and {c['b']} are correlated ({c['correlation']:+.3f}): the "
               "tracks determine a combination of them better than either")
-    for name in report["skipped"]:
-        print(f"note: {name} left out (under 6 samples)")
+    for row in report["skipped"]:
+        print(f"note: {row['name']} left out: {row['reason']}")
     if args.out:
         print(f"model file written to {args.out} (use it with --model-file)")
     if args.plot:
