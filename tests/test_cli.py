@@ -220,3 +220,14 @@ def test_the_solver_parameter_list_matches_the_library():
     from kickopt._solve import PARAMETERS as LIBRARY
 
     assert PARAMETERS == LIBRARY
+
+
+def test_json_output_is_strict_json():
+    # json.dumps writes NaN and Infinity, which jq and JavaScript refuse: null instead.
+    from kickopt._cli._args import json_text
+
+    text = json_text({"sigma": float("inf"), "rows": [float("nan"), 1.5, -0.0, (2, None)],
+                      "nested": {"x": float("-inf"), "ok": "Infinity", "n": 3}})
+    assert json.loads(text) == {"sigma": None, "rows": [None, 1.5, 0.0, [2, None]],
+                                "nested": {"x": None, "ok": "Infinity", "n": 3}}
+    assert "NaN" not in text and "Infinity" not in text.replace('"Infinity"', "")

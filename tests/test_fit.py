@@ -90,6 +90,10 @@ def _write(path, track, header="t,x,y,z"):
     path.write_text("\n".join(rows) + "\n")
 
 
+def _strict(name):
+    raise AssertionError(f"{name} in --json output: not JSON (null is)")
+
+
 def _roll(rng, n=40, t0_s=1.2, noise_m=0.01, radius_m=0.11):
     """A ball rolling at 4 m/s on the ground (its centre at the radius), as measured."""
     t = t0_s + 0.01 * np.arange(n)
@@ -113,7 +117,7 @@ def test_cli_fit_writes_a_model_file_that_simulate_uses(capsys, tmp_path):
     code, out, err = run(capsys, "fit", str(csv), "--noise", "0.01", "--out", str(model_file),
                          "--json")
     assert code == 0, err
-    report = json.loads(out)
+    report = json.loads(out, parse_constant=_strict)
     assert [t["name"] for t in report["tracks"]] == [f"{csv} segment 0"]
     assert report["skipped"] == [{"name": f"{csv} segment 1", "reason": (
         "on the ground throughout (a roll or a ball at rest, which the flight model does "

@@ -7,6 +7,7 @@ Degrees, m/s and rev/s at the command line; SI and radians inside.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import re
@@ -19,6 +20,23 @@ EXIT_NOT_A_GOAL = 3  # the command ran, and the answer is "no goal" (solve: no c
 
 # At most this much of a value the user gave is quoted back in an error message.
 QUOTE_CHARS = 80
+
+
+def json_text(obj) -> str:
+    """``obj`` as strict JSON: NaN and infinities (an undetermined sigma, a missing value)
+    become ``null``, which every JSON parser reads (``json.dumps`` writes ``Infinity``,
+    which strict parsers such as ``jq`` and JavaScript's reject)."""
+
+    def clean(value):
+        if isinstance(value, float):
+            return value if math.isfinite(value) else None
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v) for v in value]
+        return value
+
+    return json.dumps(clean(obj), allow_nan=False)
 
 
 class CliError(Exception):

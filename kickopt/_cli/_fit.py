@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 
-from ._args import CliError, check_output_path, check_range, finite, integer, quote, vector
+from ._args import (
+    CliError,
+    check_output_path,
+    check_range,
+    finite,
+    integer,
+    json_text,
+    quote,
+    vector,
+)
 
 # kickopt._fit.FREE_CHOICES and DEFAULT_FREE, spelled out so that the parser imports no JAX.
 FREE_CHOICES = ("x0_m", "y0_m", "z0_m", "speed_mps", "elevation_deg", "azimuth_deg",
@@ -201,7 +209,7 @@ def run(args: argparse.Namespace) -> int:
 
         plot_fit(tracks, result, args.plot)
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
         return 0
     _print(report, result, args)
     return 0

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
+
+from ._args import json_text
 
 
 def register(sub) -> None:
@@ -21,5 +22,5 @@ def run(args: argparse.Namespace) -> int:
     from .._reproduce import corner_2019, futsal_penalty, render
 
     table = corner_2019() if args.paper == "corner-2019" else futsal_penalty()
-    print(json.dumps(table) if args.json else render(table))
+    print(json_text(table) if args.json else render(table))
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 
@@ -16,6 +15,7 @@ from ._args import (
     build_scenario,
     check_range,
     finite,
+    json_text,
     quote,
 )
 from ._sweep import KICK_FLAGS, PARAMETER_NAMES, noise_spec
@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     if args.solve is not None:
         report["solved_for"] = args.solve
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
         return 0
     _print_table(report, result, scenario, PARAMETERS)
     return 0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 from ._args import (
     add_scenario_arguments,
@@ -13,6 +12,7 @@ from ._args import (
     check_output_path,
     check_range,
     finite,
+    json_text,
 )
 
 
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
 
         plot_flight(flight, scenario, args.plot, title=title)
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
     else:
         print(f"{scenario.name} ({scenario.preset}): {args.speed:g} m/s "
               f"({args.speed * 3.6:.1f} km/h), elevation {args.elevation:g} deg, "

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -21,6 +20,7 @@ from ._args import (
     check_range,
     finite,
     integer,
+    json_text,
     quote,
     seed,
 )
@@ -170,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         plot_solution(answer.verification.flight, scenario, target, args.plot,
                       title=_title(scenario, target, answer, model))
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
     if report["status"] != "successful":
         print(f"kickopt solve: {report['reason']}", file=sys.stderr)
         return EXIT_NOT_A_GOAL

@@ -17,6 +17,7 @@ from ._args import (
     check_range,
     finite,
     integer,
+    json_text,
     quote,
     seed,
 )
@@ -398,7 +399,7 @@ def run(args: argparse.Namespace) -> int:
     if mark is not None:
         report["solution"] = mark
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
     else:
         _print_report(report, args)
     return 0
@@ -577,7 +578,7 @@ def _run_merge(args) -> int:
     meta = json.loads(str(arrays["meta"]))
     report = {"merged": len(args.shards), "points": int(meta["size"]), "out": args.out}
     if args.json:
-        print(json.dumps(report))
+        print(json_text(report))
     else:
         print(f"merged {len(args.shards)} shards ({meta['size']} points) into {args.out}")
     return 0
@@ -605,7 +606,7 @@ def _run_study(args) -> int:
 
         plot_penalty_window(study, args.plot)
     if args.json:
-        print(json.dumps(study))
+        print(json_text(study))
         return 0
     band = study["band"]
     print(f"penalty window, {study['scenario']}: ball centre {band['low_m']:.2f}-"
