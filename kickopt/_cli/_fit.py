@@ -218,9 +218,9 @@ def run(args: argparse.Namespace) -> int:
 def _print(report, result, args) -> None:
     def cell(q):
         sigma = q["sigma"]
-        s = "fixed" if sigma == 0 else ("undetermined" if not math.isfinite(sigma)
-                                        else f"± {sigma:.3g}")
-        return f"{q['value']:.4g} {s}"
+        if not math.isfinite(sigma):  # its value is wherever the search stopped
+            return "undetermined by these tracks"
+        return f"{q['value']:.4g} " + ("fixed" if sigma == 0 else f"± {sigma:.3g}")
 
     n = sum(t["samples"] for t in result.tracks)
     method = "Levenberg-Marquardt" if args.method == "lm" else "L-BFGS"
