@@ -134,7 +134,8 @@ def jacobian(
 
     Returns:
         ``(outputs, jac)``: the four outputs ``(4,)`` and ``jac[i, j]`` = d output i / d
-        parameter j per user unit of the parameter, ``(4, P)``.
+        parameter j per user unit of the parameter, ``(4, P)`` (NaN rows for the crossing
+        and its time where the ball never reaches the line).
     """
     model = default_model(scenario) if model is None else model
     integrator = RK4() if integrator is None else integrator
@@ -146,7 +147,12 @@ def jacobian(
     values = jax.device_put(np.asarray(parameter_values(kick, model, names), float))
     jac, out = _run("sensitivity-jacobian", _jacobian_unjitted, _jacobian, values, kick, model,
                     scenario, truncated(integrator, needed), names)
-    return np.asarray(out), np.asarray(jac)
+    jac = np.array(jac)
+    if not bool(flight.crossed):
+        # No crossing: its point and time are NaN, and so are their derivatives (the flight's
+        # NaN-safe selection gives zeros, which would read as "no effect").
+        jac[:3] = np.nan
+    return np.asarray(out), jac
 
 
 def search_integrator(integrator: AbstractIntegrator) -> RK4:
