@@ -229,12 +229,13 @@ def test_realtime_rehearsal_reports_wall_latency(clips, capsys):
     assert 0.0 <= goal["wall_latency_s"] < 1.0
 
 
-def test_live_camera_that_is_not_there(clips, capsys):
+def test_live_camera_that_is_not_there(clips, capfd):
+    # capfd: OpenCV writes its own warnings to file descriptor 2, past sys.stderr.
     code = main(["judge", "--calibration", str(clips["goal"] / "calib.json"), "--camera", "97"])
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err
     assert code == 2 and "camera 97" in one_error(err)
     code = main(["judge", "--calibration", str(clips["goal"] / "calib.json")])
-    assert code == 2 and "--video" in one_error(capsys.readouterr().err)
+    assert code == 2 and "--video" in one_error(capfd.readouterr().err)
 
 
 def test_bounded_memory_restarts_long_tracks(clips, monkeypatch):

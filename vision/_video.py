@@ -225,7 +225,14 @@ class CameraSource:
         self.camera = camera
         self.camera_index = camera_index
         self.name = f"camera {device}"
-        self.capture = cv2.VideoCapture(device)
+        # OpenCV warns on stderr for a device it cannot open; the error below says it in one
+        # line (the warning would be a second, in OpenCV's words).
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+        try:
+            self.capture = cv2.VideoCapture(device)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not self.capture.isOpened():
             raise VideoError(f"camera {device}: cannot be opened (no such device?)")
         self.capture.set(cv2.CAP_PROP_FRAME_WIDTH, camera.width)
