@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._plot import atomic_savefig
+from ._files import atomic_savefig
 
 
 def plot_fit(tracks, result, path: str) -> None:

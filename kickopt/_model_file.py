@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from typing import Any
 
+from ._files import atomic_write_json
 from ._models import (
     AbstractModel,
     Aero,
@@ -161,27 +160,6 @@ def model_from_dict(d: dict[str, Any], where: str = "model file") -> AbstractMod
                 drag=drag_law, lift=lift_law)
 
 
-def write_json_atomically(path: str, obj: Any) -> None:
-    """Write JSON beside ``path``, fsync it and rename it there (never half a file).
-
-    Arguments:
-        path: destination.
-        obj: JSON-ready object.
-    """
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".kickopt-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def save_model_file(path: str, model: AbstractModel, fit: dict | None = None) -> None:
     """Write a model file atomically.
 
@@ -193,7 +171,7 @@ def save_model_file(path: str, model: AbstractModel, fit: dict | None = None) ->
     d = model_to_dict(model)
     if fit is not None:
         d["fit"] = fit
-    write_json_atomically(path, d)
+    atomic_write_json(path, d)
 
 
 def load_model_file(path: str) -> AbstractModel:

@@ -2,27 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import numpy as np
 
+from ._files import atomic_savefig
 from ._flight import Flight
 from ._scenario import Scenario
-
-
-def atomic_savefig(fig, path: str) -> None:
-    """Save a figure as PNG beside ``path`` and rename it there, so that an interrupted run
-    never leaves half a file."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".kickopt-", suffix=".png", dir=directory)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def _section_patch(plt, centre, width, depth, shape, **kwargs):

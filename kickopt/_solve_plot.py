@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._files import atomic_savefig
 from ._flight import Flight
-from ._plot import atomic_savefig, draw_views
+from ._plot import draw_views
 from ._scenario import Scenario
 from ._targets import Target, opening
 

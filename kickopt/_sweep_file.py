@@ -19,12 +19,11 @@ import csv
 import hashlib
 import io
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 
 import numpy as np
 
+from ._files import atomic_write_bytes
 from ._sweep import OUTCOME_LABELS, OUTPUTS
 
 FORMAT = "kickopt-sweep"
@@ -37,21 +36,6 @@ def spec_digest(meta: dict) -> str:
             "model", "integrator", "dtype")
     blob = json.dumps({k: meta.get(k) for k in keys}, sort_keys=True).encode()
     return hashlib.blake2s(blob, digest_size=16).hexdigest()
-
-
-def _write_atomically(path: str, data: bytes) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    suffix = os.path.splitext(path)[1] or ".tmp"
-    fd, tmp = tempfile.mkstemp(prefix=".kickopt-", suffix=suffix, dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def sweep_arrays(result, meta: dict, shape: tuple[int, ...] | None) -> dict[str, np.ndarray]:
@@ -91,7 +75,7 @@ def save(path: str, arrays: dict[str, np.ndarray]) -> None:
     """Write a sweep file atomically (``.npz``)."""
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
-    _write_atomically(path, buffer.getvalue())
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def load(path: str) -> dict[str, np.ndarray]:
@@ -197,4 +181,4 @@ def save_csv(path: str, arrays: dict[str, np.ndarray]) -> None:
     writer.writerow(list(names) + ["outcome"] + list(OUTPUTS[1:]))
     for row in zip(*columns, labels, *values, strict=True):
         writer.writerow([f"{v:.9g}" if isinstance(v, (float, np.floating)) else v for v in row])
-    _write_atomically(path, text.getvalue().encode())
+    atomic_write_bytes(path, text.getvalue().encode())

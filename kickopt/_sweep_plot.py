@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._files import atomic_savefig
 from ._parameters import PARAMETERS
-from ._plot import atomic_savefig
 
 # One colour per outcome label; labels the physics core may add later get the fallbacks.
 OUTCOME_COLOURS = {"goal": "#2ca02c", "woodwork": "#ff7f0e", "wide": "#9a9a9a",

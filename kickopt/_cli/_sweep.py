@@ -589,7 +589,7 @@ def _run_study(args) -> int:
     if args.grid or args.noise is not None:
         raise CliError("--study runs its own sweep: drop --grid and --noise")
     _start_runtime(args)
-    from .._model_file import write_json_atomically
+    from .._files import atomic_write_json
     from .._studies import penalty_window
 
     devices = _devices(args)
@@ -600,7 +600,7 @@ def _run_study(args) -> int:
     finally:
         stop()
     if args.out:
-        write_json_atomically(args.out, study)
+        atomic_write_json(args.out, study)
     if args.plot:
         from .._sweep_plot import plot_penalty_window
 
