@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vision import BallDetector, BallPath, GoalFrame, law10_truth, make_scene, project
+from vision._detect import _frame_tubes
 from vision._render import CameraRenderer
 from vision._script import GROUND_RESTITUTION, Stop, build_path
 from vision._video import Frame
@@ -240,3 +241,35 @@ def test_background_median_removes_a_moving_ball():
     assert np.abs(det.bg_y - cv2.cvtColor(bg, cv2.COLOR_BGR2YUV)[:, :, 0]).max() <= 2
     found = det.search(frames[2])
     assert len(found) == 1 and abs(found[0].u - 140) < 1.0
+
+
+def test_detector_does_not_take_a_post_for_the_ball_edge():
+    # A ball behind a post (white, like the ball), its centre hidden: what is seen of it is a
+    # sliver on either side of the post, which the blob's outline runs along, and that end
+    # passes the edge test (ball inside, background outside) without being the ball's edge.
+    # Its centre (off by most of the radius) must not be claimed to a pixel: whatever is
+    # reported, the error is within three of its standard errors. The same ball wholly in
+    # view beside the post is measured to a fraction of a pixel.
+    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360)).cameras[0]
+    det = BallDetector(cam, GOAL)
+    grass, white = (50, 120, 60), (225, 225, 225)
+    tubes = _frame_tubes(cam, GOAL)
+    row = 220
+    left = int(np.nonzero(tubes[row])[0].min())
+    bg = np.zeros((360, 640, 3), np.uint8)
+    bg[:] = grass
+    bg[tubes > 0] = white
+    det.initialise([_frame(bg)] * 3)
+    r = 12.0
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+    for cx in (left + 4.3, left + 6.8, left - 14.6):
+        cy = row + 0.4
+        inside = np.clip(r + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)[..., None]
+        img = (bg * (1.0 - inside) + np.array(white, float) * inside).round().astype(np.uint8)
+        img[tubes > 0] = white  # the post in front
+        b = det.measure(_frame(img), cx + 1.0, cy - 1.0, 30.0, r)
+        error = math.hypot(b.u - cx, b.v - cy)
+        if cx > left:
+            assert error < 3.0 * b.sigma_px
+        else:
+            assert error < 0.3 and b.sigma_px < 1.5

@@ -79,6 +79,23 @@ class Blob:
 
 def _frame_mask(camera: Camera, goal: GoalFrame) -> np.ndarray:
     # Pixels showing a post or the bar (dilated): a ball touching them may be partly hidden.
+    return cv2.dilate(_frame_tubes(camera, goal), np.ones((5, 5), np.uint8))
+
+
+def _frame_outline(camera: Camera, goal: GoalFrame) -> np.ndarray:
+    """The pixels within 2 px of the outline of the posts' and the bar's image.
+
+    The frame is part of the background: where it hides the ball (a nearer post) or has the
+    ball's colour (a white post behind a white ball), the ball's blob ends at the frame's
+    outline, and that end passes the detector's edge test (ball inside, background outside)
+    without being the ball's edge. A ball seen whole in front of a post crosses this band at
+    two places only."""
+    tubes = _frame_tubes(camera, goal)
+    k = np.ones((5, 5), np.uint8)
+    return cv2.subtract(cv2.dilate(tubes, k), cv2.erode(tubes, k))
+
+
+def _frame_tubes(camera: Camera, goal: GoalFrame) -> np.ndarray:
     mask = np.zeros((camera.height, camera.width), np.uint8)
     r = goal.post_radius_m
     for ax, ay in goal.post_axes_xy_m:
@@ -88,7 +105,7 @@ def _frame_mask(camera: Camera, goal: GoalFrame) -> np.ndarray:
     pts = np.array([[x, by, bz] for x in np.linspace(-goal.outer_half_width_m,
                                                       goal.outer_half_width_m, 48)])
     _draw_tube(mask, camera, pts, r)
-    return cv2.dilate(mask, np.ones((5, 5), np.uint8))
+    return mask
 
 
 def _draw_tube(mask, camera, points, radius):
@@ -143,6 +160,7 @@ class BallDetector:
         # Search scale: the smallest ball stays at least 2 px in radius.
         self.scale = int(max(1, min(8, 2 ** math.floor(math.log2(max(self.r_min / 2.0, 1.0))))))
         self.frame_mask = _frame_mask(camera, goal)
+        self.frame_outline = _frame_outline(camera, goal)
         self.noise_dn = 2.0
         self.threshold = 14.0
         self.chroma_threshold = CHROMA_T
@@ -326,6 +344,13 @@ class BallDetector:
         ok &= np.abs(shift) < 3.0
         edge = pts + np.where(ok, shift, 0.0)[:, None] * normal
         return reliable, reliable & ok, edge
+
+    def _on_frame_outline(self, points: np.ndarray, gx0: int, gy0: int) -> np.ndarray:
+        """Which box-coordinate points lie on the outline of the frame's image."""
+        h, w = self.frame_outline.shape
+        col = np.clip(np.rint(points[:, 0] + gx0).astype(int), 0, w - 1)
+        row = np.clip(np.rint(points[:, 1] + gy0).astype(int), 0, h - 1)
+        return self.frame_outline[row, col] > 0
 
     # ---------------------------------------------------------------------------- search
 
@@ -573,19 +598,34 @@ class BallDetector:
             outline = contour[::stride]
             found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c, gain)
             reliable, located, edge = found if found is not None else (None, None, None)
+            if reliable is not None and near:
+                # An outline along the frame's image is where a post or the bar hides the
+                # ball or matches its colour, not the ball's edge: such points are left out
+                # (they lie inside the ball's true outline, by up to its radius).
+                on_frame = self._on_frame_outline(edge, gx0, gy0) | \
+                    self._on_frame_outline(pts[::stride], gx0, gy0)
+                reliable = reliable & ~on_frame
+                located = located & ~on_frame
             # The edge is located on profiles 4 px either side of the outline: a ball of
             # fewer than 8 px in radius has no clean profile that long (its far side is in
             # it), and keeps the outline itself, half a pixel inside the edge.
             if expected_radius_px >= 8.0 and located is not None and located.sum() >= 10:
-                fit = enclosing_fit(edge[located], (mu_x, mu_y), angle, length,
+                fit_points = edge[located]
+                fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
                                     expected_radius_px, 0.02 * expected_radius_px + 0.2,
                                     robust="tukey", iterations=4, inward_px=0.0)
                 reliable = located
             elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
-                fit = enclosing_fit(pts[::stride][reliable], (mu_x, mu_y), angle, length,
+                fit_points = pts[::stride][reliable]
+                fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
                                     expected_radius_px, 0.04 * expected_radius_px + 0.3,
                                     robust="tukey", iterations=4)
             else:
+                fit = None
+            if fit is not None and not _explains(fit_points, fit, angle):
+                # The disc of the ball's radius runs through too few of the edge points (a
+                # sliver between posts, or a blob cut where no edge is seen): the edge does
+                # not place it, and the blob's centre keeps the error of its missing part.
                 fit = None
             if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
                 shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
@@ -604,6 +644,26 @@ class BallDetector:
         return Blob(u=gx0 + cx, v=gy0 + cy, radius_px=radius, length_px=length,
                     angle_rad=angle, area_px=area, fill=fill, contrast=contrast,
                     clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
+
+
+def _explains(points: np.ndarray, fit, angle: float, tolerance_px: float = 1.5) -> bool:
+    """Whether a fitted disc (or streak) runs through most of the edge points it was fitted
+    to: at least half of them, and 8, within ``tolerance_px`` of its outline.
+
+    Arguments:
+        points: ``(N, 2)`` the edge points, px.
+        fit: ``(u, v, length, radius)`` from :func:`enclosing_fit`.
+        angle: the streak's direction, rad.
+    """
+    cx, cy, length, r = fit
+    d0, d1 = math.cos(angle), math.sin(angle)
+    rel = np.asarray(points, np.float64) - (cx, cy)
+    a = rel[:, 0] * d0 + rel[:, 1] * d1
+    b = rel[:, 1] * d0 - rel[:, 0] * d1
+    h = 0.5 * length
+    e = np.hypot(a - np.minimum(np.maximum(a, -h), h), b) - r
+    inliers = int(np.count_nonzero(np.abs(e) < tolerance_px))
+    return inliers >= 8 and inliers >= 0.5 * len(e)
 
 
 def _scaled(planes, gain: float):
