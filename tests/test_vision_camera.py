@@ -26,7 +26,7 @@ from vision import (
 )
 from vision._camera import padded_distortion, triangulate
 from vision._detect import Blob
-from vision._reconstruct import point_from_size, triangulate_blobs
+from vision._reconstruct import point_from_size, point_with_prior, triangulate_blobs
 
 
 def _camera(dist=(-0.08, 0.03, 0.001, -0.0005, 0.01), position=(12.0, -1.0, 5.0),
@@ -178,6 +178,59 @@ def test_triangulation_exact_and_from_size():
     single = point_from_size(cams[0], 0, blob(cams[0]), 0.11, 0.0)
     np.testing.assert_allclose(single.position_m, p, atol=1e-3)
     assert single.covariance.trace() > point.covariance.trace()
+
+
+def test_one_camera_and_a_prior_never_under_the_ground():
+    # One camera's ray and the track's prediction: the prior gives the depth along the ray,
+    # unless that puts the ball's centre under the ground (then where the ray meets the plane
+    # z = r).
+    cam = _camera()
+    p = np.array([0.4, 0.05, 0.11])
+    u, v = project(cam, p[None])[0]
+    blob = Blob(u, v, 12.0, 0.0, 0.0, 1.0, 1.0, 1.0, False, False, 1.0)
+    d = (p - cam.centre_m) / np.linalg.norm(p - cam.centre_m)
+    cov = np.diag([0.05, 0.05, 0.05]) ** 2
+    for shift in (-0.3, 0.3):  # the prior 30 cm along the ray, nearer or farther
+        prior = p + shift * d
+        free = point_with_prior(cam, 0, blob, prior, cov, 0.0)
+        assert np.linalg.norm(free.position_m - prior) < 0.01  # the prior's depth
+        held = point_with_prior(cam, 0, blob, prior, cov, 0.0, 0.11)
+        if prior[2] < 0.11:
+            np.testing.assert_allclose(held.position_m, p, atol=1e-6)
+        else:
+            np.testing.assert_allclose(held.position_m, free.position_m)
+
+
+@pytest.mark.parametrize("vz_sigma", [None, math.inf])
+def test_a_ball_at_rest_seen_by_one_camera_stays_put(vz_sigma, monkeypatch):
+    # A ball at rest on the ground that one camera alone sees (the same pixel every frame):
+    # its points take their depth along the ray from the track's prediction. A ball on the
+    # ground does not move up or down; without that in the kinematics, a small speed along
+    # the (descending) ray sustains itself (the prediction moves the next point on) and the
+    # ball walks along its ray.
+    import vision._track as track
+
+    if vz_sigma is not None:
+        monkeypatch.setattr(track, "GROUND_VZ_SIGMA_MPS", vz_sigma)
+    cam = _camera(position=(-9.0, -9.0, 6.0))
+    p = np.array([-1.6, 0.01, 0.11])
+    u, v = project(cam, p[None])[0]
+    blob = Blob(u, v, 12.0, 0.0, 0.0, 1.0, 1.0, 1.0, False, False, 1.8)
+    d = (p - cam.centre_m) / np.linalg.norm(p - cam.centre_m)
+    # A segment begins (the keeper's hands stopped the ball) with two lone points 1 cm apart
+    # along the ray.
+    pts = [track.Point3(k / 240.0, p + 0.01 * k * d, 0.03**2 * np.eye(3), (0,))
+           for k in range(2)]
+    for k in range(2, 2 + 240):
+        t = k / 240.0
+        kin = track.kinematic_fit(pts[-14:], 0.11)
+        prior, cov = kin.predict(t)
+        pts.append(point_with_prior(cam, 0, blob, prior, cov + 0.05**2 * np.eye(3), t, 0.11))
+    walk = float(np.linalg.norm(pts[-1].position_m - p))
+    if vz_sigma is None:
+        assert walk < 0.01
+    else:
+        assert walk > 0.05
 
 
 def test_background_median_and_noise_match_numpy():

@@ -75,6 +75,9 @@ class Blob:
     near_frame: bool
     sigma_px: float
     colour: tuple[float, float] = (128.0, 128.0)  # mean chroma (U, V) inside the blob
+    # The centre is where a disc of the predicted radius runs through the visible edge (the
+    # blob may be a part of the ball: its own size says little then).
+    edge_fit: bool = False
 
 
 def _frame_mask(camera: Camera, goal: GoalFrame) -> np.ndarray:
@@ -589,6 +592,7 @@ class BallDetector:
         if clipped:
             sigma *= 6.0
         cx, cy = mu_x, mu_y
+        edge_fit = False
         if precise and expected_radius_px is not None and len(pts) >= 12:
             # Where the ball meets a background of its own colour (the white line, a post,
             # its own shaded side against dark grass) the outline is not its edge: fit the
@@ -622,7 +626,7 @@ class BallDetector:
                                     robust="tukey", iterations=4)
             else:
                 fit = None
-            if fit is not None and not _explains(fit_points, fit, angle):
+            if fit is not None and not _explains(fit_points, fit, angle, expected_radius_px):
                 # The disc of the ball's radius runs through too few of the edge points (a
                 # sliver between posts, or a blob cut where no edge is seen): the edge does
                 # not place it, and the blob's centre keeps the error of its missing part.
@@ -630,6 +634,7 @@ class BallDetector:
             if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
                 shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
                 cx, cy, length = fit[0], fit[1], fit[2]
+                edge_fit = True
                 # The edge seen is shorter than the whole outline: less precise.
                 sigma = (0.5 + 0.02 * length + 0.3 * shift + 0.5 * (1.0 - reliable.mean()))
         half = cv2.resize(filled, (max(filled.shape[1] // 2, 1), max(filled.shape[0] // 2, 1)),
@@ -643,19 +648,25 @@ class BallDetector:
             colour = (128.0, 128.0)
         return Blob(u=gx0 + cx, v=gy0 + cy, radius_px=radius, length_px=length,
                     angle_rad=angle, area_px=area, fill=fill, contrast=contrast,
-                    clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour)
+                    clipped=clipped, near_frame=near, sigma_px=sigma, colour=colour,
+                    edge_fit=edge_fit)
 
 
-def _explains(points: np.ndarray, fit, angle: float, tolerance_px: float = 1.5) -> bool:
-    """Whether a fitted disc (or streak) runs through most of the edge points it was fitted
-    to: at least half of them, and 8, within ``tolerance_px`` of its outline.
+def _explains(points: np.ndarray, fit, angle: float, radius_px: float,
+              tolerance_px: float = 1.5) -> bool:
+    """Whether a fitted disc (or streak) of the ball's radius runs through most of the edge
+    points it was fitted to: at least half of them, and 8, within ``tolerance_px`` of its
+    outline. (The fit holds its radius near the ball's only loosely: a part of the ball, a
+    lit cap, pulls it smaller, and a smaller disc would explain the part.)
 
     Arguments:
         points: ``(N, 2)`` the edge points, px.
         fit: ``(u, v, length, radius)`` from :func:`enclosing_fit`.
         angle: the streak's direction, rad.
+        radius_px: the ball's radius (the one the fit was held near), px.
     """
-    cx, cy, length, r = fit
+    cx, cy, length, _ = fit
+    r = radius_px
     d0, d1 = math.cos(angle), math.sin(angle)
     rel = np.asarray(points, np.float64) - (cx, cy)
     a = rel[:, 0] * d0 + rel[:, 1] * d1

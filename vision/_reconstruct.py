@@ -136,9 +136,12 @@ def point_from_size(camera: Camera, camera_index: int, blob: Blob, radius_m: flo
 
 
 def point_with_prior(camera: Camera, camera_index: int, blob: Blob, prior_m: np.ndarray,
-                     prior_covariance: np.ndarray, t_s: float) -> Point3:
+                     prior_covariance: np.ndarray, t_s: float,
+                     radius_m: float | None = None) -> Point3:
     """One camera's ray combined with a prior position (the track's prediction): the ray fixes
-    the two directions across it, the prior the depth along it.
+    the two directions across it, the prior the depth along it. With ``radius_m`` (the
+    ball's), a point the two put under the ground is moved along the ray to where it meets
+    the plane of a ball on the ground (the ball's centre is never lower).
 
     Returns:
         The :class:`Point3`.
@@ -152,6 +155,8 @@ def point_with_prior(camera: Camera, camera_index: int, blob: Blob, prior_m: np.
     info = info_ray + info_prior
     covariance = inv(info)
     point = covariance @ (info_ray @ o + info_prior @ prior_m)
+    if radius_m is not None and point[2] < radius_m and d[2] < -1e-6:
+        point = o + (radius_m - o[2]) / d[2] * d
     return Point3(t_s, point, covariance, (camera_index,))
 
 

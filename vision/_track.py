@@ -40,6 +40,8 @@ FAST_SPEED_MPS = 7.0
 # Prior standard deviation of the acceleration beyond gravity (drag and Magnus reach about
 # 10 m/s^2 at 30 m/s), m/s^2.
 ACCEL_PRIOR_MPS2 = 8.0
+# The vertical speed of a ball on the ground (rolling, or bouncing too little to see), m/s.
+GROUND_VZ_SIGMA_MPS = 0.2
 BREAK_CHI2 = 25.0  # a 5-sigma innovation
 BREAK_MIN_M = 0.01
 HISTORY = 100
@@ -53,6 +55,9 @@ REPLACE_NEAR_M = 1.5
 MAX_TRACK_OBSERVATIONS = 15000
 # Closer to the goal box than this, m, the ball is measured with every refinement.
 NEAR_GOAL_M = 2.0
+# The smallest part of the ball (its blob's radius over the expected one) that is taken for
+# it where a disc of the expected radius runs through the part's visible edge.
+EDGE_FIT_MIN_RATIO = 0.2
 
 
 @dataclass
@@ -132,6 +137,11 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     info = blocks
     info[6:, 6:] += np.diag(1.0 / sig_a**2)
     rhs[6:] += prior / sig_a**2
+    if on_ground:
+        # A ball on the ground does not move up or down either: without this, one camera's
+        # points (the prediction gives their depth along the ray) can walk along the ray
+        # at any speed that keeps them near the ground within their errors.
+        info[5, 5] += 1.0 / GROUND_VZ_SIGMA_MPS**2
     if len(points) == 1:
         # One point: no velocity yet (a broad prior of the fastest kick).
         info[3:6, 3:6] += np.eye(3) / MAX_SPEED_MPS**2
@@ -347,7 +357,8 @@ class Tracker:
         if len(blobs) == 1:
             (k, blob), = blobs.items()
             if prior is not None:
-                return point_with_prior(self.cameras[k], k, blob, prior[0], prior[1], t)
+                return point_with_prior(self.cameras[k], k, blob, prior[0], prior[1], t,
+                                        self.goal.ball_radius_m)
             return point_from_size(self.cameras[k], k, blob, self.goal.ball_radius_m, t)
         return None
 
@@ -407,7 +418,7 @@ class Tracker:
             if blob is None:
                 continue
             ratio = blob.radius_px / rad
-            if not 0.35 < ratio < 1.8:
+            if not (EDGE_FIT_MIN_RATIO if blob.edge_fit else 0.35) < ratio < 1.8:
                 continue
             if not self._same_colour(track, k, blob):
                 continue
@@ -681,7 +692,10 @@ class Tracker:
                         if point is None or not self._plausible(point):
                             continue
                         if not self._size_ok(blobs, point):
-                            continue
+                            found = self._measured_as_ball(frames, blobs, point, t)
+                            if found is None:
+                                continue
+                            blobs, point = found
                         # The rays must meet within their errors (a wrong pairing meets
                         # only by chance, and seldom that closely).
                         if point.ray_gap_m > max(0.03, 4.0 * point.ray_sigma_m):
@@ -717,11 +731,43 @@ class Tracker:
         ratios = []
         for k, blob in blobs.items():
             expected = self._expected_radius(self.cameras[k], point.position_m)
-            ratios.append(blob.radius_px / expected)
-            if not 0.6 < ratios[-1] < 1.6:
+            ratio = blob.radius_px / expected
+            # A blob whose visible edge a disc of the expected radius runs through may be a
+            # part of that ball (hidden, or shaded into the grass): only its upper size counts.
+            if not (EDGE_FIT_MIN_RATIO if blob.edge_fit else 0.6) < ratio < 1.6:
                 return False
+            if not blob.edge_fit:
+                ratios.append(ratio)
         # Seen by several cameras, one ball is the same size in each for its distance.
         return len(ratios) < 2 or max(ratios) / min(ratios) < 1.5
+
+    def _measured_as_ball(self, frames, blobs: dict[int, Blob], point: Point3, t: float):
+        """A pair whose blobs are too small for the ball their rays put there, measured
+        again as that ball: each small blob at full resolution with the radius the point
+        gives it, kept where a disc of that radius runs through its visible edge (a ball
+        partly hidden or shaded is seen as a part of it: its area says little, its edge
+        where it is seen says where it is). Returns ``(blobs, point)`` or None."""
+        # The rays of a part of the ball miss each other by up to its radius.
+        if point.ray_gap_m > 2.0 * self.goal.ball_radius_m + 4.0 * point.ray_sigma_m:
+            return None
+        out = dict(blobs)
+        for k, blob in blobs.items():
+            expected = self._expected_radius(self.cameras[k], point.position_m)
+            if blob.radius_px / expected >= 0.6:
+                continue
+            if blob.radius_px / expected <= EDGE_FIT_MIN_RATIO or frames[k] is None:
+                return None
+            uv = project(self.cameras[k], point.position_m[None])[0]
+            reach = 1.5 * expected + blob.length_px + 3.0
+            again = self.detectors[k].measure(frames[k], float(uv[0]), float(uv[1]), reach,
+                                              expected, precise=True)
+            if again is None or not again.edge_fit:
+                return None
+            out[k] = again
+        point = triangulate_blobs(self.cameras, out, t)
+        if point is None or not self._plausible(point) or not self._size_ok(out, point):
+            return None
+        return out, point
 
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring)."""
