@@ -273,3 +273,25 @@ def test_detector_does_not_take_a_post_for_the_ball_edge():
             assert error < 3.0 * b.sigma_px
         else:
             assert error < 0.3 and b.sigma_px < 1.5
+
+
+def test_detector_does_not_place_a_lit_cap_as_the_whole_ball():
+    # A ball under a low sun: the upper part lit, the rest as dark as the grass (no edge to
+    # see). The cap's blob is thin and wide; a disc fitted to its outline with the ball's
+    # radius held softly shrinks to the cap and explains it, centred on the cap, not on the
+    # ball. Whatever is reported, the centre's error is within three standard errors.
+    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360)).cameras[0]
+    det = BallDetector(cam, GOAL)
+    bg = np.zeros((360, 640, 3), np.uint8)
+    bg[:] = (50, 120, 60)
+    det.initialise([_frame(bg)] * 3)
+    r, cx, cy = 12.0, 480.3, 120.6
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+    for terminator in (0.0, 2.0, 13.0):  # below the centre, px (13: the whole ball lit)
+        inside = np.clip(r + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)
+        lit = (inside * np.clip(cy + terminator - yy + 0.5, 0.0, 1.0))[..., None]
+        img = (bg * (1.0 - lit) + 225.0 * lit).round().astype(np.uint8)
+        b = det.measure(_frame(img), cx + 1.0, cy - 1.0, 30.0, r)
+        assert math.hypot(b.u - cx, b.v - cy) < 3.0 * b.sigma_px
+        if terminator > r:
+            assert math.hypot(b.u - cx, b.v - cy) < 0.3 and b.edge_fit

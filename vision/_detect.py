@@ -602,10 +602,11 @@ class BallDetector:
             outline = contour[::stride]
             found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c, gain)
             reliable, located, edge = found if found is not None else (None, None, None)
-            if reliable is not None and near:
+            if reliable is not None and near and expected_radius_px >= 8.0:
                 # An outline along the frame's image is where a post or the bar hides the
                 # ball or matches its colour, not the ball's edge: such points are left out
-                # (they lie inside the ball's true outline, by up to its radius).
+                # (they lie inside the ball's true outline, by up to its radius). (On a
+                # smaller ball the band, 5 px wide, would take in most of its outline.)
                 on_frame = self._on_frame_outline(edge, gx0, gy0) | \
                     self._on_frame_outline(pts[::stride], gx0, gy0)
                 reliable = reliable & ~on_frame
@@ -615,18 +616,21 @@ class BallDetector:
             # it), and keeps the outline itself, half a pixel inside the edge.
             if expected_radius_px >= 8.0 and located is not None and located.sum() >= 10:
                 fit_points = edge[located]
+                radius_sigma = 0.02 * expected_radius_px + 0.2
                 fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
-                                    expected_radius_px, 0.02 * expected_radius_px + 0.2,
+                                    expected_radius_px, radius_sigma,
                                     robust="tukey", iterations=4, inward_px=0.0)
                 reliable = located
             elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
                 fit_points = pts[::stride][reliable]
+                radius_sigma = 0.04 * expected_radius_px + 0.3
                 fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
-                                    expected_radius_px, 0.04 * expected_radius_px + 0.3,
+                                    expected_radius_px, radius_sigma,
                                     robust="tukey", iterations=4)
             else:
                 fit = None
-            if fit is not None and not _explains(fit_points, fit, angle, expected_radius_px):
+            if fit is not None and not _explains(fit_points, fit, angle, expected_radius_px,
+                                                 radius_sigma):
                 # The disc of the ball's radius runs through too few of the edge points (a
                 # sliver between posts, or a blob cut where no edge is seen): the edge does
                 # not place it, and the blob's centre keeps the error of its missing part.
@@ -653,20 +657,26 @@ class BallDetector:
 
 
 def _explains(points: np.ndarray, fit, angle: float, radius_px: float,
-              tolerance_px: float = 1.5) -> bool:
+              radius_sigma_px: float, tolerance_px: float = 1.5) -> bool:
     """Whether a fitted disc (or streak) of the ball's radius runs through most of the edge
     points it was fitted to: at least half of them, and 8, within ``tolerance_px`` of its
-    outline. (The fit holds its radius near the ball's only loosely: a part of the ball, a
-    lit cap, pulls it smaller, and a smaller disc would explain the part.)
+    outline, with its radius within five of the prior's standard errors of the ball's
+    (``radius_sigma_px``). (The fit holds its radius near the ball's only softly: a part of
+    the ball, a lit cap, pulls it smaller, and a smaller disc would explain the part. Good
+    fits of rendered clips come out 0.5 of those errors small, 2.4 at the 1st percentile:
+    the edge's blur and shading, which the prior's error leaves out; a lit cap half the
+    ball's height, 9.)
 
     Arguments:
         points: ``(N, 2)`` the edge points, px.
         fit: ``(u, v, length, radius)`` from :func:`enclosing_fit`.
         angle: the streak's direction, rad.
         radius_px: the ball's radius (the one the fit was held near), px.
+        radius_sigma_px: how far the fit's radius was allowed to stray, px.
     """
-    cx, cy, length, _ = fit
-    r = radius_px
+    cx, cy, length, r = fit
+    if abs(r - radius_px) > 5.0 * radius_sigma_px:
+        return False
     d0, d1 = math.cos(angle), math.sin(angle)
     rel = np.asarray(points, np.float64) - (cx, cy)
     a = rel[:, 0] * d0 + rel[:, 1] * d1
