@@ -223,6 +223,46 @@ def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before()
     assert d.t_s == 0.421 and d.extra["crossing_observed"] is False
 
 
+def test_a_goal_on_a_segment_just_split_off_inside_fits_the_one_that_crossed(monkeypatch):
+    # A ball stopped by the keeper just behind the line: the tracker saw no break at the
+    # hands, the split is found when the goal is (the segment cut in two there), and the
+    # goal rests on the part after the contact, which began inside. The part before it,
+    # which crossed the line, has no fit yet: it is fitted then, and its crossing reported.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Verdict
+    from vision._judge import Judge, _TrackState
+    from vision._track import Observation, Segment, Track
+    from vision._video import Frame
+
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    track = Track(1)
+    for k in range(10):
+        track.observations.append(Observation(k * 0.01, k, {}, {}, None, 0 if k < 6 else 1))
+    track.segments = [Segment(0, 0, 5, closed=True), Segment(1, 6, 9)]
+    crossed = _segment_fit(segment=0, observed_s=(0.0, 0.05), margin_m=0.02,
+                           crossing_t_s=0.04, crossing_m=np.array([-2.7, R, R]),
+                           crossing_sigma_m=(0.004, 0.002))
+    inside = _segment_fit(segment=1, observed_s=(0.06, 0.09), margin_m=0.03,
+                          crossing_t_s=0.06, crossing_m=np.array([-2.75, 0.13, 0.09]),
+                          crossing_sigma_m=(0.01, 0.008))
+    fitted = []
+
+    def fit(track, segment, closed, end_knot=None):
+        fitted.append(segment)
+        judge.states[track.id].fits[segment] = crossed
+        return crossed
+
+    monkeypatch.setattr(judge, "_fit", fit)
+    state = judge.states.setdefault(1, _TrackState(seen_outside=True))
+    state.fits[1] = inside
+    frame = Frame(0, 9, 0.09, np.zeros((2, 2), np.uint8), None, None, 0.0)
+    (d,) = judge._emit_goal(track, state, inside, frame)
+    assert fitted == [0] and d.verdict is Verdict.GOAL
+    assert (d.t_s, d.extra["crossing_segment"]) == (0.04, 0)
+    assert d.margin_m == 0.03  # the certain margin is still the later segment's
+
+
 def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():
     from vision._crossing import entry_face
     from vision._decision import started_inside

@@ -31,7 +31,7 @@ from ._crossing import (
     contact_knot,
     contact_knot_back,
 )
-from ._decision import Decision, Verdict, best_fit, decision_from_fit, verdict
+from ._decision import Decision, Verdict, best_fit, decision_from_fit, started_inside, verdict
 from ._detect import BallDetector
 from ._goal import GoalFrame
 from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
@@ -324,6 +324,13 @@ class Judge:
             # First seen inside the goal: its crossing was not seen; the play's end says
             # uncertain (never a goal on a ball that may have come in any way).
             return []
+        prev = fit.segment - 1
+        if (started_inside(fit) and prev >= 0 and prev not in state.fits
+                and len(track.segments[prev]) >= 3):
+            # The goal rests on a segment that began behind the line (a contact there: the
+            # keeper's hands, the net) and the one before it, which crossed, has no fit yet
+            # (it was split off just now): its crossing is the one to report.
+            self._fit(track, prev, closed=True)
         decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s,
                                      earlier=list(state.fits.values()))
         state.goal = decision
