@@ -394,16 +394,19 @@ def _first_min(values, least):
     return jnp.min(jnp.where((values == least) | jnp.isnan(values), index, values.shape[0]))
 
 
-def _cubic_max(c0, c1, c2, c3, upper):
-    # Largest value of c0 + c1 s + c2 s^2 + c3 s^3 on [0, upper]: the ends, and the vertex
-    # of its quadratic part (the cubic term of a step is a small correction there, and the
-    # value is taken on the cubic itself, a point of the path).
-    def at(s):
-        return c0 + s * (c1 + s * (c2 + s * c3))
-
-    vertex = jnp.where(c2 < 0.0, jnp.clip(-c1 / jnp.where(c2 < 0.0, 2.0 * c2, -1.0), 0.0, upper),
-                       0.0)
-    return jnp.maximum(jnp.maximum(at(0.0), at(upper)), at(vertex))
+def _interior_max(c0, c1, c2, c3, upper):
+    # The value of c0 + c1 s + c2 s^2 + c3 s^3 at the vertex of its quadratic part where that
+    # lies strictly inside (0, upper), else -inf: with the step's ends (points of the path
+    # itself) the largest y of the step (the cubic term is a small correction at the vertex,
+    # and the value is taken on the cubic, a point of the path). The vertex is held fixed
+    # under differentiation (the envelope theorem: the path is flat there), so that the
+    # furthest point a ball reaches moves with the kick (a ball that stops short: its margin).
+    b1, b2, end = jax.lax.stop_gradient((c1, c2, upper))
+    vertex = -b1 / jnp.where(b2 < 0.0, 2.0 * b2, -1.0)
+    inside = (b2 < 0.0) & (vertex > 0.0) & (vertex < end)
+    vertex = jnp.where(inside, vertex, 0.0)
+    value = c0 + vertex * (c1 + vertex * (c2 + vertex * c3))
+    return jnp.where(inside, value, -jnp.inf)
 
 
 class RK4(AbstractIntegrator):
@@ -699,11 +702,12 @@ class RK4(AbstractIntegrator):
                 h > 0.0, h, 1.0)
             t_event = t + s * h
             y_new, d_new, logged = act(world, planes, d, event, t_event, y_event, rate, normal)
-            # The deepest point is a measurement, not something to differentiate.
-            top = _cubic_max(*jax.lax.stop_gradient(coeff[:, 1]), jax.lax.stop_gradient(s))
-            top = jnp.where(alive, jnp.maximum(d.max_y, top), d.max_y)
             acted = alive & hit
             y_out = jnp.where(acted, y_new, jnp.where(alive, y1, y))
+            # The step's end (its event's point, with the event time's derivative) and the
+            # furthest point between; its start is the last step's end.
+            top = jnp.maximum(y_out[1], _interior_max(*coeff[:, 1], s))
+            top = jnp.where(alive, jnp.maximum(d.max_y, top), d.max_y)
             t_out = jnp.where(acted, t_event, jnp.where(alive, t + h, t))
             d_out = jax.tree.map(lambda new, old: jnp.where(acted, new, old), d_new, d)
             d_out = d_out._replace(max_y=top)

@@ -125,3 +125,21 @@ def test_cli_json_contract(capsys):
     code = main(["sensitivity", "--scenario", "free-kick", "--solve", "bogus"])
     _, err = capsys.readouterr()
     assert code == 2 and "--solve 'bogus'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_kick_that_stops_short_moves_its_margin_and_has_no_crossing_derivatives():
+    # A 3 m/s roll from the penalty spot stops 8.68 m short: its margin (how far short) moves
+    # with the speed (central differences: 1.46 m per m/s), and it has no crossing, so the
+    # crossing's and time's derivatives are NaN, not zeros that read as "no effect".
+    scenario = ko.penalty()
+    base = ko.Kick.from_cli_units(3.0, 0.0, 0.0, 0.0, 0.0)
+    kick = ko.Kick(*(jnp.asarray(v, float) for v in base))
+    outputs, jac = _sensitivity.jacobian(kick, scenario, names=("speed", "azimuth"))
+    assert np.all(np.isnan(outputs[:3])) and outputs[3] == pytest.approx(-8.68, abs=0.01)
+    assert np.all(np.isnan(jac[:3]))
+    h = 1e-4 * 3.0
+    margins = [float(_simulate(kick._replace(speed_mps=kick.speed_mps + s * h), scenario,
+                               ko.default_model(scenario), ko.RK4()).margin_m) for s in (1, -1)]
+    np.testing.assert_allclose(jac[3, 0], (margins[0] - margins[1]) / (2 * h), rtol=1e-5)
+    assert jac[3, 0] > 1.0
+    assert abs(jac[3, 1]) < 1e-9  # straight ahead: the roll's length does not depend on aim
