@@ -22,6 +22,7 @@ flight of the queue.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -88,6 +89,35 @@ def _affine(row, state):
 
 def _where(mask, a: Lanes, b: Lanes) -> Lanes:
     return tuple(jnp.where(mask, x, y) for x, y in zip(a, b, strict=True))
+
+
+class _Rows:
+    """A pytree of ``(N, ...)`` records kept as the rows of one ``(N, F)`` array while a
+    queue runs: XLA:CPU writes a scatter as a loop over its indices, one kernel launch an
+    index, so recording a batch of ended flights field by field (twenty-odd fields) cost
+    twenty-odd such loops; one scatter of whole rows costs one. Booleans and small integers
+    are exact in the rows' floating dtype."""
+
+    def __init__(self, like, dtype):
+        leaves, self.treedef = jax.tree.flatten(like)
+        self.dtype = dtype
+        self.kinds = [(leaf.shape[1:], leaf.dtype) for leaf in leaves]
+        self.widths = [math.prod(shape) for shape, _ in self.kinds]
+
+    def pack(self, tree):
+        """The rows of a pytree like ``like`` (leading axis the rows)."""
+        leaves = jax.tree.leaves(tree)
+        return jnp.concatenate([leaf.reshape(leaf.shape[0], -1).astype(self.dtype)
+                                for leaf in leaves], axis=1)
+
+    def unpack(self, rows):
+        """The pytree of the rows."""
+        leaves, start = [], 0
+        for (shape, dtype), width in zip(self.kinds, self.widths, strict=True):
+            block = rows[:, start:start + width].reshape((rows.shape[0],) + shape)
+            leaves.append(block.astype(dtype))
+            start += width
+        return jax.tree.unflatten(self.treedef, leaves)
 
 
 class LaneSolution(NamedTuple):
@@ -169,7 +199,7 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
         return jax.tree.map(lambda a: a[index], tree)
 
     def scatter(buffer, index, value):  # index ``total`` writes nothing
-        return buffer.at[index].set(value, mode="drop")
+        return buffer.at[index].set(rows.pack(value), mode="drop")
 
     def body(carry):
         lane, out, queued = carry
@@ -205,8 +235,7 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
         y, step, done, stopped, t0, kick, alive, data, w_found, w_y, w_t0 = lane
         free = done & alive
         target = jnp.where(free, kick, total)
-        out = jax.tree.map(lambda b, v: scatter(b, target, v), out,
-                           (y, t0, stopped, w_found, w_y, w_t0))
+        out = scatter(out, target, (y, t0, stopped, w_found, w_y, w_t0))
         new = queued + jnp.cumsum(free) - 1
         has = free & (new < total)
         new = jnp.minimum(new, total - 1)
@@ -233,12 +262,11 @@ def integrate_queue(field_for, y0: Lanes, events: Events, integrator: RK4, lanes
     no = jnp.zeros(lanes, bool)
     lane = (take(y0, first), jnp.zeros(lanes, jnp.int32), no, no, zeros, first,
             jnp.ones(lanes, bool), take(lane_data, first), no, take(y0, first), zeros)
-    out = (tuple(jnp.zeros(total, dtype) for _ in range(9)), jnp.zeros(total, dtype),
-           jnp.zeros(total, bool), jnp.zeros(total, bool),
-           tuple(jnp.zeros(total, dtype) for _ in range(9)), jnp.zeros(total, dtype))
+    rows = _Rows((lane[0], zeros, no, no, lane[0], zeros), dtype)
+    out = jnp.zeros((total, sum(rows.widths)), dtype)
     lane, out, _ = jax.lax.while_loop(cond, body, (lane, out, jnp.asarray(lanes)))
     _, out, _ = flush(lane, out, jnp.asarray(total))
-    return Decisions(*out)
+    return Decisions(*rows.unpack(out))
 
 
 def _locate(field, advance, start: Lanes, t0, rows_a, rows_c, h, iterations):
@@ -453,7 +481,7 @@ def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Even
         target = jnp.where(free, kick, total)
         ended = rec._replace(t_s=t, state=y, decision=d.decision.astype(jnp.int32),
                              max_y_m=d.max_y, iterations=used)
-        out = jax.tree.map(lambda b, v: b.at[target].set(v, mode="drop"), out, ended)
+        out = out.at[target].set(rows.pack(ended), mode="drop")
         new = queued + jnp.cumsum(free, dtype=queued.dtype) - 1
         has = free & (new < count)
         new = jnp.clip(new, 0, total - 1)
@@ -478,6 +506,9 @@ def integrate_whole_queue(step_for, y0: Float[Array, "N 9"], count, events: Even
     lane = ((jnp.zeros(lanes, dtype), start_y, launch(start_y)), blank(lanes),
             jnp.zeros(lanes, jnp.int32), ~has, first, has, take(lane_data, first))
     queued = jnp.minimum(count, lanes)
-    lane, out, _ = jax.lax.while_loop(cond, body, (lane, blank(total), queued))
+    rows = _Rows(blank(lanes), dtype)
+    # Rows never written (past ``count``) unpack as blank(total) gives them.
+    out = jnp.broadcast_to(rows.pack(blank(1)), (total, sum(rows.widths)))
+    lane, out, _ = jax.lax.while_loop(cond, body, (lane, out, queued))
     _, out, _ = flush(lane, out, count)
-    return out
+    return rows.unpack(out)
