@@ -342,3 +342,59 @@ def test_contact_knot_back_is_the_next_segment_followed_back_to_the_gap():
     assert contact_knot_back(_segment_fit(margin_sigma_m=np.inf, path_m=np.zeros((1, 3)),
                                           start_v_mps=np.zeros(3), start_cov_m2=np.eye(3)),
                              0.05, np.zeros(3)) is None
+
+
+def test_contacts_after_the_goal_end_segments_of_the_written_track():
+    # A ball that bounces behind the line after the goal was given, then stops in the net:
+    # the tracker saw no break at either (its local fit bent across them), and nothing is left
+    # to decide. The written track (`kickopt judge --track`, the input of `kickopt fit`) is
+    # still cut at both contacts (the later, larger one found first: the part before it is
+    # searched again), within a sample; the same flight without contacts stays one segment.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Decision, Verdict
+    from vision._judge import Judge, _TrackState
+    from vision._reconstruct import Point3
+    from vision._track import Observation, Track
+
+    R = GOAL.ball_radius_m
+    g = 9.80665
+    dt, n, bounce, net = 1.0 / 240.0, 60, 24, 44  # the contacts between samples k-1 and k
+    t_b, t_n = (bounce - 0.5) * dt, (net - 0.5) * dt
+    z0 = R + 0.15
+    v0 = np.array([1.0, 20.0, (R - z0 + 0.5 * g * t_b**2) / t_b])  # reaches the ground at t_b
+    p_b = np.array([0.5, -2.0, z0]) + v0 * t_b + np.array([0.0, 0.0, -0.5 * g * t_b**2])
+    v_b = np.array([0.8, 16.0, 2.0])  # off the ground: slower, upwards
+    p_n = p_b + v_b * (t_n - t_b) + np.array([0.0, 0.0, -0.5 * g * (t_n - t_b)**2])
+    v_n = np.array([0.1, -1.0, 0.0])  # the net stops it
+
+    def position(t, contacts=True):
+        if t < t_b or not contacts:
+            return np.array([0.5, -2.0, z0]) + v0 * t + np.array([0.0, 0.0, -0.5 * g * t * t])
+        if t < t_n:
+            return p_b + v_b * (t - t_b) + np.array([0.0, 0.0, -0.5 * g * (t - t_b)**2])
+        return p_n + v_n * (t - t_n) + np.array([0.0, 0.0, -0.5 * g * (t - t_n)**2])
+
+    rng = np.random.default_rng(3)
+    sigma = 0.005
+    cov = sigma**2 * np.eye(3)
+
+    def written_segments(contacts):
+        judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+        track = Track(1, confirmed=True)
+        for k in range(n):
+            t = k * dt
+            p = position(t, contacts) + rng.normal(0.0, sigma, 3)
+            track.append(Observation(t, k, {}, {}, Point3(t, p, cov, (0, 1))))
+        judge.tracker.history = [track]
+        state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True))
+        state.goal = Decision(Verdict.GOAL, 0.05, 12, 0.05, 0.5, 0.3, 0.05, 0.003, 1)
+        assert judge.finish() == []
+        rows = judge.track_rows()
+        starts = [k for k in range(n) if k == 0 or rows[k][5] != rows[k - 1][5]]
+        assert [s.first for s in track.segments] == starts
+        return starts
+
+    starts = written_segments(True)
+    assert len(starts) == 3 and starts[0] == 0
+    assert abs(starts[1] - bounce) <= 1 and abs(starts[2] - net) <= 1
+    assert written_segments(False) == [0]

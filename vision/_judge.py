@@ -228,6 +228,12 @@ class Judge:
                 continue
             open_play = track is ball and self._heading_in(track)
             out.extend(self._finalise(track, state, None, open_play=open_play))
+        # The segments no refinement has searched as they now stand (the open one, a lost
+        # track's last, any after the play was decided) are cut at their contacts too.
+        for track in self.tracker.history:
+            k = 0
+            while k < len(track.segments):
+                k = self.tracker.refine(track, k)[-1] + 1
         self.decisions.extend(out)
         return out
 
@@ -357,14 +363,16 @@ class Judge:
 
     def _segment_closed(self, track: Track, index: int, state: _TrackState,
                         frame: Frame) -> list[Decision]:
-        if state.goal is not None:
-            return []
         obs = track.segment_points(index)
         if len(obs) < 3:
             return []
-        if self._nearest_m(obs) < -NEAR_BOX_M:
+        # Every closed segment is cut at its hidden contacts, after the play's decision and far
+        # from the goal too: the written track (`--track`, the input of `kickopt fit`) must
+        # never run across one.
+        parts = self._refine(track, index)
+        if state.goal is not None or self._nearest_m(obs) < -NEAR_BOX_M:
             return []
-        for part in self._refine(track, index):
+        for part in parts:
             if len(track.segments[part]) < 3:
                 continue
             fit = self._fit(track, part, closed=True)

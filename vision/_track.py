@@ -89,6 +89,8 @@ class Segment:
     first: int
     last: int
     closed: bool = False
+    # The (first, last) it had when :meth:`Tracker.refine` last found no contact in it.
+    refined: tuple[int, int] | None = None
 
     def __len__(self) -> int:
         return self.last - self.first + 1
@@ -225,6 +227,8 @@ def best_split(points: list[Point3], radius_m: float, min_side: int = 4) \
 # A cut must explain this much more than one segment does: the chi-square of 9 more unknowns
 # at a false-alarm rate below 1e-6 (and the search over cut positions).
 SPLIT_GAIN = 45.0
+# The most cuts one refinement makes.
+MAX_CUTS = 4
 
 
 @dataclass
@@ -546,19 +550,28 @@ class Tracker:
                 break
 
     def refine(self, track: Track, index: int) -> list[int]:
-        """Cut a segment where a contact hides in it (see :func:`best_split`), repeatedly.
+        """Cut a segment where a contact hides in it (see :func:`best_split`), repeatedly,
+        each part in turn (a segment may hold more than one contact: a bounce and the net).
 
         Returns:
             The indices of the segments it now consists of.
         """
-        out = [index]
-        for _ in range(4):
-            seg = track.segments[out[-1]]
-            pts = [o.point for o in track.observations[seg.first: seg.last + 1]]
-            found = best_split(pts, self.goal.ball_radius_m)
+        todo, out, cuts = [index], [], 0
+        while todo:
+            i = todo.pop(0)
+            seg = track.segments[i]
+            span = (seg.first, seg.last)
+            found = None
+            if seg.refined != span and cuts < MAX_CUTS:
+                pts = [o.point for o in track.observations[seg.first: seg.last + 1]]
+                found = best_split(pts, self.goal.ball_radius_m)
             if found is None or found[1] < SPLIT_GAIN:
-                break
+                if cuts < MAX_CUTS:
+                    seg.refined = span
+                out.append(i)
+                continue
             cut = seg.first + found[0]
+            cuts += 1
             # Insert a segment: every later segment's index moves up by one.
             for later in track.segments[seg.index + 1:]:
                 later.index += 1
@@ -571,7 +584,8 @@ class Tracker:
             for o in track.observations[new.first: new.last + 1]:
                 o.segment = new.index
             track._kin_key = None
-            out.append(new.index)
+            # Both parts are searched again (left to right, so ``out`` stays in order).
+            todo = [i, i + 1] + [j + 1 for j in todo]
         return out
 
     def _restart(self, result: StepResult) -> None:
