@@ -233,7 +233,7 @@ class Judge:
         for track in self.tracker.history:
             k = 0
             while k < len(track.segments):
-                k = self.tracker.refine(track, k)[-1] + 1
+                k = self.tracker.refine(track, k, every_part=True)[-1] + 1
         self.decisions.extend(out)
         return out
 
@@ -278,9 +278,9 @@ class Judge:
             state.deepest_raw = (depth, sigma, obs.t_s, obs.frame)
             state.deepest_point = p.copy()
 
-    def _refine(self, track: Track, segment: int) -> list[int]:
+    def _refine(self, track: Track, segment: int, every_part: bool = False) -> list[int]:
         # Cut a segment where a contact hides in it, before its physics fit.
-        parts = self.tracker.refine(track, segment)
+        parts = self.tracker.refine(track, segment, every_part)
         if len(parts) > 1:
             state = self.states[track.id]
             state.fits = {k: v for k, v in state.fits.items() if k < segment}
@@ -366,13 +366,12 @@ class Judge:
         obs = track.segment_points(index)
         if len(obs) < 3:
             return []
-        # Every closed segment is cut at its hidden contacts, after the play's decision and far
-        # from the goal too: the written track (`--track`, the input of `kickopt fit`) must
-        # never run across one.
-        parts = self._refine(track, index)
         if state.goal is not None or self._nearest_m(obs) < -NEAR_BOX_M:
+            # Nothing to decide in it, but the written track (`--track`, the input of
+            # `kickopt fit`) must never run across a contact: cut at every one.
+            self._refine(track, index, every_part=True)
             return []
-        for part in parts:
+        for part in self._refine(track, index):
             if len(track.segments[part]) < 3:
                 continue
             fit = self._fit(track, part, closed=True)

@@ -549,9 +549,15 @@ class Tracker:
             else:
                 break
 
-    def refine(self, track: Track, index: int) -> list[int]:
-        """Cut a segment where a contact hides in it (see :func:`best_split`), repeatedly,
-        each part in turn (a segment may hold more than one contact: a bounce and the net).
+    def refine(self, track: Track, index: int, every_part: bool = False) -> list[int]:
+        """Cut a segment where a contact hides in it (see :func:`best_split`), repeatedly.
+
+        Arguments:
+            track: the track.
+            index: the segment's index.
+            every_part: search the part before each cut again too (a segment may hold more
+                than one contact: a bounce and the net); otherwise only the part after it
+                (the one a decision near the goal rests on).
 
         Returns:
             The indices of the segments it now consists of.
@@ -584,8 +590,12 @@ class Tracker:
             for o in track.observations[new.first: new.last + 1]:
                 o.segment = new.index
             track._kin_key = None
-            # Both parts are searched again (left to right, so ``out`` stays in order).
-            todo = [i, i + 1] + [j + 1 for j in todo]
+            # The parts are searched left to right, so ``out`` stays in order.
+            if every_part:
+                todo = [i, i + 1] + [j + 1 for j in todo]
+            else:
+                out.append(i)
+                todo = [i + 1]
         return out
 
     def _restart(self, result: StepResult) -> None:
