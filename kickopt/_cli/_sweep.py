@@ -244,6 +244,21 @@ def _start_runtime(args) -> None:
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
 
 
+def _stop_runtime(args) -> None:
+    """Leave ``jax.distributed`` together: every process waits at its shutdown barrier until
+    all arrive, so that none exits (and closes its collective sockets) while another still
+    exchanges data or writes the outputs (an early exit reset process 0's gloo connection)."""
+    if args.coordinator is None:
+        return
+    import jax
+
+    try:
+        jax.distributed.shutdown()
+    except Exception as exc:  # a peer that already failed: its own error says why
+        print(f"kickopt sweep: note: leaving jax.distributed: {str(exc)[:200]}",
+              file=sys.stderr)
+
+
 def _base(args, scenario, model):
     from .._kick import Kick
 
@@ -315,6 +330,13 @@ def run(args: argparse.Namespace) -> int:
     if args.shard is not None and (args.plot or args.csv or args.mark_solution):
         raise CliError("--shard writes only --out: plot and CSV the merged file")
     _start_runtime(args)
+    try:
+        return _run_sweep(args)
+    finally:
+        _stop_runtime(args)
+
+
+def _run_sweep(args) -> int:
     scenario = build_scenario(args)
     model = build_model(args, scenario)
     kick = _base(args, scenario, model)
