@@ -16,32 +16,18 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
-
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
-
-from vision import Judge, load_calibration  # noqa: E402
-from vision._video import FileSource, synchronised  # noqa: E402
+# bench_judge's judging of a clip, as `kickopt judge` does it (its XLA flags and float64 too).
+from bench_judge import judge_clip
 
 WINDOW_FRAMES = 2.5
 
 
 def judge_segments(clip: Path):
     """Decisions and each track's segments ``(first t, last t)`` of a clip."""
-    calib = load_calibration(clip / "calib.json")
-    sources = [FileSource(clip / f"{c.name}.mp4", c, k) for k, c in enumerate(calib.cameras)]
-    judge = Judge(calib)
-    decisions = []
-    for group in synchronised(sources):
-        decisions.extend(judge.feed(group))
-    decisions.extend(judge.finish())
-    for s in sources:
-        s.close()
+    decisions, _, _, judge = judge_clip(clip)
     segments = [[(track.observations[s.first].t_s, track.observations[s.last].t_s)
                  for s in track.segments] for track in judge.tracker.history]
-    return decisions, segments, calib.cameras[0].fps
+    return decisions, segments, judge.calibration.cameras[0].fps
 
 
 def main() -> int:
