@@ -163,10 +163,11 @@ def run(args: argparse.Namespace) -> int:
     # A roll or a ball at rest (judge tracks have them before and after contacts) is no
     # flight: fitted as one it gives nonsense spins, so it is left out and said so.
     radius_m = float(model.radius_m)
-    grounded = [t for t in read if on_the_ground(t, radius_m, args.noise)]
+    on_ground = [on_the_ground(t, radius_m, args.noise) for t in read]
+    grounded = [t for t, g in zip(read, on_ground, strict=True) if g]
+    tracks = [t for t, g in zip(read, on_ground, strict=True) if not g]
     skipped += [{"name": t.name, "reason": "on the ground throughout (a roll or a ball at "
                  "rest, which the flight model does not describe)"} for t in grounded]
-    tracks = [t for t in read if all(t is not g for g in grounded)]
     if not tracks:
         names = ", ".join(t.name for t in grounded[:3]) + (", ..." if len(grounded) > 3 else "")
         raise CliError(f"no flight in the air to fit: {names} "
