@@ -2,6 +2,7 @@
 judge's goal delivered to a software wristband."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -86,6 +87,32 @@ def test_calibrate_refuses_inconsistent_points(calibration_inputs, capsys):
                        str(d / "points.json"), "--intrinsics", str(d / "K.json"), "--out",
                        str(d / "out.json"))
     assert code == 2 and "is 640x360 but the intrinsics are for 1280x720" in err
+
+
+def test_calibrate_lists_points_alone(capsys):
+    code, out, err = run(capsys, "calibrate", "--list-points")
+    assert code == 0, err
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in out.splitlines()}
+    # Law 1: the posts 7.32 m apart, the bar's underside 2.44 m up.
+    assert rows["right-post-base"][0] - rows["left-post-base"][0] == pytest.approx(7.32)
+    assert rows["left-post-top"][2] == pytest.approx(2.44)
+    code, out, err = run(capsys, "calibrate", "--list-points", "--preset", "futsal")
+    futsal = {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
+    assert code == 0 and futsal["right-post-base"] == pytest.approx(1.5)  # a 3 m futsal goal
+    code, _, err = run(capsys, "calibrate", "--image", "frame.png")
+    assert code == 2 and "needs --points, --intrinsics, --out" in err
+    assert len(err.splitlines()) == 1
+
+
+def test_a_reader_that_goes_away_is_no_internal_error():
+    # `kickopt calibrate --list-points | head -1`, made certain: the pipe's reading end is
+    # closed before the command writes, so its first write fails.
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    proc = subprocess.run([sys.executable, "-m", "kickopt", "calibrate", "--list-points"],
+                          stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == ""
 
 
 def test_render_a_given_track_and_bad_flags(tmp_path, capsys):

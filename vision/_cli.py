@@ -57,7 +57,7 @@ def _register_render(sub) -> None:
                     "given 3D track): videos, calib.json, truth.json and track.csv.")
     p.add_argument("--scene", choices=SCENES, default="shot",
                    help="scene family")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", metavar="DIR", help="output directory")
     p.add_argument("--preset", choices=("football", "futsal"), default="football")
     p.add_argument("--speed", type=finite, default=None, metavar="M/S",
                    help="kick speed, 1-40 m/s (shot, wide, post, bar, lob; rolling speed at "
@@ -197,15 +197,15 @@ def _register_calibrate(sub) -> None:
         "calibrate", help="camera pose from clicked image points of the goal frame",
         description="Find a camera's pose with cv2.solvePnP from image points of known goal-"
                     "frame points and write (or add it to) a calibration file.")
-    p.add_argument("--image", required=True, metavar="FRAME.png",
+    p.add_argument("--image", metavar="FRAME.png",
                    help="a frame of the camera (its size is checked)")
-    p.add_argument("--points", required=True, metavar="POINTS.json",
+    p.add_argument("--points", metavar="POINTS.json",
                    help='{"left-post-base": [u, v], ...} or {"points": [{"name" | "world": '
                         '[x, y, z], "image": [u, v]}, ...]}')
-    p.add_argument("--intrinsics", required=True, metavar="K.json",
+    p.add_argument("--intrinsics", metavar="K.json",
                    help='{"K": [[fx,0,cx],[0,fy,cy],[0,0,1]], "dist": [k1,k2,p1,p2,k3]} '
                         "(or a calibration file: its camera --name)")
-    p.add_argument("--out", required=True, metavar="CALIB.json",
+    p.add_argument("--out", metavar="CALIB.json",
                    help="calibration file to write (a camera of the same name in it is "
                         "replaced, others are kept)")
     p.add_argument("--name", default="cam0", help="the camera's name")
@@ -227,6 +227,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         for name, xyz in named_points(args.preset).items():
             print(f"{name:24s} {xyz[0]:+8.3f} {xyz[1]:+8.3f} {xyz[2]:+7.3f}")
         return EXIT_OK
+    # Not argparse's required=: --list-points must work alone.
+    missing = [flag for flag, value in (("--image", args.image), ("--points", args.points),
+                                        ("--intrinsics", args.intrinsics), ("--out", args.out))
+               if value is None]
+    if missing:
+        raise CliError(f"calibrate needs {', '.join(missing)} (or --list-points alone)")
     check_output_path("--out", args.out, (".json",))
     check_range("--max-error", args.max_error, 0.01, 1000.0, unit="px")
     if args.fps is not None:

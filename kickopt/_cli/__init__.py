@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -56,7 +57,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         Exit code: 0 ok, 1 internal error, 2 bad input, 3 no goal (the answer is "no"),
-        130 interrupted; the band commands have codes of their own (``kickopt band --help``).
+        130 interrupted, 141 its output's reader went away (a broken pipe); the band
+        commands have codes of their own (``kickopt band --help``).
     """
     parser = make_parser()
     args = parser.parse_args(argv)
@@ -73,6 +75,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"kickopt {command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`kickopt ... | head`): not a bug. Point stdout at devnull so
+        # that the interpreter's final flush does not raise again (Python docs, "Note on
+        # SIGPIPE"), and exit as a shell reports a process killed by SIGPIPE.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except Exception as exc:  # noqa: BLE001 (a bug: say so in one line, not as bad input)
         if os.environ.get("KICKOPT_DEBUG") == "1":
             raise
