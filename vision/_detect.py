@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ._calibration import Camera
-from ._camera import apparent_radius_px, project
+from ._camera import apparent_radius_px, pixel_rays, project
 from ._goal import GoalFrame
 from ._linalg import solve
 from ._video import Frame
@@ -44,6 +44,12 @@ GAIN_TOLERANCE = 0.5
 # white 235), what H.264's yuv420p carries and OpenCV's YUV_I420 conversion gives. A change
 # of the light scales the gamma-encoded signal (a power law keeps ratios) above black.
 BLACK_DN = 16.0
+# Located edge points seen against the ground this close to a low ball's contact point (in
+# ball radii) are left out of the edge fit: the ball's shadow and the contact's shade lie
+# there, and the edge found is theirs, outside the silhouette (benchmarks/README.md, Round 9).
+# Two radii hold a sphere's whole shadow for a sun 53 degrees up or higher (its far end at
+# r cot(s / 2) from the contact point); a lower sun's lies further out along one direction.
+GROUND_REACH_RADII = 2.0
 
 
 @dataclass
@@ -348,6 +354,32 @@ class BallDetector:
         edge = pts + np.where(ok, shift, 0.0)[:, None] * normal
         return reliable, reliable & ok, edge
 
+    def _against_near_ground(self, edge: np.ndarray, centre, gx0: int, gy0: int, u0: float,
+                             v0: float, radius_px: float) -> np.ndarray:
+        """Which edge points (box coordinates) are seen against the ground beside a ball on
+        or near it (its centre within two radii of the ground, where the ball is expected):
+        the ground just outside them within ``GROUND_REACH_RADII`` radii of the ball's
+        contact point, where its shadow and the contact's shade are."""
+        cam, r = self.camera, self.goal.ball_radius_m
+        ray0 = pixel_rays(cam, [(u0, v0)])[0]
+        along = float(ray0 @ cam.R[2])
+        if along <= 0.0:
+            return np.zeros(len(edge), bool)
+        depth = cam.focal_px * r / max(radius_px, 1e-6)
+        c = cam.centre_m
+        ball = c + ray0 * (depth / along)
+        if ball[2] > 2.0 * r:
+            return np.zeros(len(edge), bool)
+        out = edge - np.asarray(centre, np.float64)
+        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        probe = edge + 2.5 * out + (gx0, gy0)
+        rays = pixel_rays(cam, probe)
+        down = rays[:, 2] < -1e-6
+        t = np.where(down, -c[2] / np.where(down, rays[:, 2], -1.0), np.inf)
+        ground = c[None, :2] + t[:, None] * rays[:, :2]
+        dist = np.hypot(ground[:, 0] - ball[0], ground[:, 1] - ball[1])
+        return down & (dist < GROUND_REACH_RADII * r)
+
     def _on_frame_outline(self, points: np.ndarray, gx0: int, gy0: int) -> np.ndarray:
         """Which box-coordinate points lie on the outline of the frame's image."""
         h, w = self.frame_outline.shape
@@ -417,7 +449,8 @@ class BallDetector:
     # --------------------------------------------------------------------------- measure
 
     def measure(self, frame: Frame, u0: float, v0: float, reach_px: float,
-                expected_radius_px: float | None, precise: bool = True) -> Blob | None:
+                expected_radius_px: float | None, precise: bool = True,
+                max_length_px: float | None = None) -> Blob | None:
         """Measure the blob nearest ``(u0, v0)`` within ``reach_px`` at full resolution.
 
         Arguments:
@@ -428,6 +461,7 @@ class BallDetector:
                 unknown), px.
             precise: refine the centre where the ball's edge is hidden or shaded (the part of
                 the work that costs most; the tracker asks for it near the goal).
+            max_length_px: the longest streak the ball's motion allows (None: any), px.
 
         Returns:
             The :class:`Blob`, or None when nothing plausible is there.
@@ -587,12 +621,17 @@ class BallDetector:
             ratio = radius / expected_radius_px
             sigma += 1.5 * max(0.0, 1.0 - ratio) * expected_radius_px
             sigma += 2.0 * max(0.0, ratio - 1.2) * expected_radius_px
+        if max_length_px is not None and length > max_length_px:
+            # Longer than the ball's motion can smear it: something is attached (a hand, a
+            # foot, its shadow) and the ball may be anywhere along the excess.
+            sigma += 0.5 * (length - max_length_px)
         if near:
             sigma *= 4.0
         if clipped:
             sigma *= 6.0
         cx, cy = mu_x, mu_y
         edge_fit = False
+        max_length = math.inf if max_length_px is None else max_length_px
         if precise and expected_radius_px is not None and len(pts) >= 12:
             # Where the ball meets a background of its own colour (the white line, a post,
             # its own shaded side against dark grass) the outline is not its edge: fit the
@@ -611,6 +650,14 @@ class BallDetector:
                     self._on_frame_outline(pts[::stride], gx0, gy0)
                 reliable = reliable & ~on_frame
                 located = located & ~on_frame
+            if GROUND_REACH_RADII > 0 and located is not None and located.sum() >= 10:
+                # A ball on the ground: its edge against the ground beside it is its shadow's
+                # or the contact's shade's, outside the silhouette (the centre placed low);
+                # the rest of its edge places it, where enough of it is seen.
+                beside = self._against_near_ground(edge, (mu_x, mu_y), gx0, gy0, u0, v0,
+                                                   expected_radius_px)
+                if (located & ~beside).sum() >= 10:
+                    located = located & ~beside
             # The edge is located on profiles 4 px either side of the outline: a ball of
             # fewer than 8 px in radius has no clean profile that long (its far side is in
             # it), and keeps the outline itself, half a pixel inside the edge.
@@ -619,14 +666,15 @@ class BallDetector:
                 radius_sigma = 0.02 * expected_radius_px + 0.2
                 fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
                                     expected_radius_px, radius_sigma,
-                                    robust="tukey", iterations=4, inward_px=0.0)
+                                    robust="tukey", iterations=4, inward_px=0.0,
+                                    max_length_px=max_length)
                 reliable = located
             elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
                 fit_points = pts[::stride][reliable]
                 radius_sigma = 0.04 * expected_radius_px + 0.3
                 fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
                                     expected_radius_px, radius_sigma,
-                                    robust="tukey", iterations=4)
+                                    robust="tukey", iterations=4, max_length_px=max_length)
             else:
                 fit = None
             if fit is not None and not _explains(fit_points, fit, angle, expected_radius_px,
@@ -853,7 +901,7 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
 
 def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radius: float,
                   radius_sigma: float, iterations: int = 6, robust: str = "asym",
-                  inward_px: float = 0.5):
+                  inward_px: float = 0.5, max_length_px: float = math.inf):
     """Fit a disc swept along ``angle`` (a blurred ball) to a blob's outline, from outside.
 
     The outline of a shaded ball is exact on its lit side and cut short on its dark side (and
@@ -874,6 +922,7 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         robust: ``"asym"`` or ``"tukey"``.
         inward_px: how far inside the edge the points lie (0.5 for outline pixel centres,
             0 for located edge points), px.
+        max_length_px: the longest streak allowed (the ball's motion over a frame), px.
 
     Returns:
         ``(u, v, length, radius)`` or None when the fit fails.
@@ -887,7 +936,8 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     pa = rel[:, 0] * d0 + rel[:, 1] * d1
     pb = rel[:, 1] * d0 - rel[:, 0] * d1
     ca = cb = 0.0
-    h = 0.5 * length
+    h_max = 0.5 * max_length_px
+    h = min(0.5 * length, h_max)
     r = radius
     # Outline pixel centres lie about half a pixel inside the edge.
     inward = inward_px
@@ -919,9 +969,17 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         rhs[3] -= (r - radius) / radius_sigma**2
         try:
             step = solve(lhs, rhs)
+            if not 0.0 <= h + step[2] <= h_max:
+                # The length at its bound (a disc, or the longest streak the motion allows):
+                # the other three solved with it held there, not with a step it cannot take
+                # (that would leave the centre short of where the points put it).
+                hold = min(max(h + step[2], 0.0), h_max) - h
+                keep = [0, 1, 3]
+                sub = solve(lhs[np.ix_(keep, keep)], rhs[keep] - lhs[keep, 2] * hold)
+                step = np.array([sub[0], sub[1], hold, sub[2]])
         except np.linalg.LinAlgError:
             return None
-        ca, cb, h, r = ca + step[0], cb + step[1], max(h + step[2], 0.0), r + step[3]
+        ca, cb, h, r = ca + step[0], cb + step[1], h + step[2], r + step[3]
         if np.abs(step).max() < 1e-3:  # (NaN propagates: such a fit fails below)
             break
     cx = centre[0] + ca * d0 - cb * d1

@@ -492,7 +492,15 @@ class Tracker:
             reach = 1.3 * rad + 0.6 * blur + uncertainty + 3.0 + 3.0 * track.misses * rad
             if not (-reach < uv[0] < cam.width + reach and -reach < uv[1] < cam.height + reach):
                 continue
-            blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad, precise=near)
+            # A streak is at most the ball's motion over a frame interval (no exposure is
+            # longer): the edge fit's streak keeps within it, loosened by the velocity's
+            # uncertainty (else a shadow or a foot beside the ball stretches it, the centre
+            # moved along). None after a miss (a contact may have changed the motion).
+            sigma_v = math.sqrt(max(float(np.trace(kin.covariance[3:6, 3:6])), 0.0))
+            longest = None if track.misses else \
+                (speed + 3.0 * sigma_v) / cam.fps * cam.focal_px / depth
+            blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad, precise=near,
+                                             max_length_px=longest)
             if blob is None:
                 continue
             ratio = blob.radius_px / rad
