@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from vision import BallDetector, BallPath, GoalFrame, law10_truth, make_scene, project
-from vision._detect import _frame_tubes
+from vision._camera import apparent_radius_px
+from vision._detect import _frame_tubes, enclosing_fit
 from vision._render import CameraRenderer
 from vision._script import GROUND_RESTITUTION, Stop, build_path
 from vision._video import Frame
@@ -193,6 +194,92 @@ def test_detector_finds_a_shaded_ball_and_refuses_a_ghost():
     det.initialise([_frame(img)] * 3)
     assert det.measure(_frame(bg), cx, cy, 40.0, r) is None
     assert det.search(_frame(bg)) == []
+
+
+def test_edge_fit_keeps_the_streak_within_the_motion():
+    # Edge points on the upper arc of a circle only (the lower side hidden): a streak of the
+    # ball's radius along the vertical fits them as well as the disc does, its middle moved
+    # down by half its length, so the start's length (a blob stretched by what is attached)
+    # stays. The ball's motion bounds it: held at zero (a ball at rest) the disc is exact,
+    # at 2 px the middle is at most 1 px off.
+    cx, cy, r = 50.3, 40.7, 10.0
+    a = np.radians(np.linspace(-190.0, 10.0, 40))
+    pts = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+    start = (cx + 0.5, cy + 3.0)
+    free = enclosing_fit(pts, start, math.pi / 2, 6.0, r, 0.4, robust="tukey", iterations=4,
+                         inward_px=0.0)
+    assert free[1] - cy > 2.5
+    for bound, off in ((0.0, 1e-3), (2.0, 1.0 + 1e-3)):
+        fit = enclosing_fit(pts, start, math.pi / 2, 6.0, r, 0.4, robust="tukey", iterations=4,
+                            inward_px=0.0, max_length_px=bound)
+        assert fit[2] <= bound + 1e-9 and abs(fit[0] - cx) < 1e-3 and abs(fit[1] - cy) <= off
+        assert fit[3] == pytest.approx(r, abs=0.03)
+
+
+def test_detector_places_a_ball_at_rest_with_a_boot_against_it():
+    # A still ball (anti-aliased disc, lit from the upper right) with a dark boot against its
+    # lower left: the blob's moments make a streak of it, 13 px long; the fit free to keep
+    # that streak puts the centre 4-5 px towards the boot. The tracker's bound for a ball at
+    # rest (no streak) leaves the disc through the ball's own edge.
+    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360)).cameras[0]
+    det = BallDetector(cam, GOAL)
+    grass = np.array((50.0, 120.0, 60.0))
+    bg = np.zeros((360, 640, 3), np.uint8)
+    bg[:] = grass.astype(np.uint8)
+    det.initialise([_frame(bg)] * 3)
+    r, cx, cy = 12.0, 400.26, 100.9
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+    boot = np.clip((1.0 - np.hypot((xx - cx + 0.9 * r) / (0.9 * r),
+                                   (yy - cy - 0.9 * r) / (0.45 * r))) * 8.0, 0.0, 1.0)[..., None]
+    ground = grass * (1.0 - boot) + np.array((35.0, 30.0, 30.0)) * boot
+    inside = np.clip(r + 0.5 - np.hypot(xx - cx, yy - cy), 0.0, 1.0)[..., None]
+    light = np.clip(((xx - cx) - (yy - cy)) / math.sqrt(2.0) / (0.6 * r) + 1.0 / 0.6, 0.0,
+                    1.0)[..., None]
+    colour = grass + light * (225.0 - grass)
+    img = (ground * (1.0 - inside) + colour * inside).round().astype(np.uint8)
+    b = det.measure(_frame(img), cx + 2.0, cy - 1.0, 40.0, r)
+    assert math.hypot(b.u - cx, b.v - cy) > 3.0 and b.length_px > 8.0
+    b = det.measure(_frame(img), cx + 2.0, cy - 1.0, 40.0, r, max_length_px=0.0)
+    assert b.edge_fit and b.length_px == 0.0 and math.hypot(b.u - cx, b.v - cy) < 0.8
+
+
+def test_detector_places_a_ball_on_the_ground_without_the_shade_beside_it(monkeypatch):
+    # A ball on the ground, its lower half hugged by a fringe 3 px wide darker than the grass
+    # and of another colour (the contact's shade, its shadow's edge, the chroma compression
+    # smears out of the ball): the edge located there is outside the silhouette and the centre
+    # comes out 1 px low. Where the ball is on the ground the edge seen against the ground
+    # beside it is left out; in the air (the same fringe, 1 m up) nothing is.
+    import vision._detect as detect
+
+    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(1280, 720)).cameras[0]
+    det = BallDetector(cam, GOAL)
+    grass = np.array((50.0, 120.0, 60.0))
+    bg = np.zeros((720, 1280, 3), np.uint8)
+    bg[:] = grass.astype(np.uint8)
+    det.initialise([_frame(bg)] * 3)
+    reaches = (detect.GROUND_REACH_RADII, 0.0)
+    for centre, on_ground in (([0.5, -0.3, R], True), ([-1.5, -2.0, R], True),
+                              ([0.5, -0.3, 1.0], False)):
+        p = np.array(centre)[None]
+        (cx, cy), r = project(cam, p)[0], float(apparent_radius_px(cam, p, R)[0])
+        x0, y0 = int(cx) - 60, int(cy) - 60
+        yy, xx = np.mgrid[y0:y0 + 120, x0:x0 + 120].astype(float)
+        d = np.hypot(xx - cx, yy - cy)
+        inside = np.clip(r + 0.5 - d, 0.0, 1.0)[..., None]
+        fringe = (np.clip(r + 3.5 - d, 0.0, 1.0) * (yy > cy + 0.3 * r))[..., None]
+        ground = grass * (1.0 - fringe) + np.array((45.0, 70.0, 50.0)) * fringe
+        img = bg.copy()
+        img[y0:y0 + 120, x0:x0 + 120] = (ground * (1.0 - inside) + 215.0 * inside).round()
+        errors = []
+        for reach in reaches:
+            monkeypatch.setattr(detect, "GROUND_REACH_RADII", reach)
+            b = det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r, max_length_px=0.0)
+            assert b.edge_fit
+            errors.append(math.hypot(b.u - cx, b.v - cy))
+        if on_ground:
+            assert errors[0] < 0.25 and errors[1] > 0.7
+        else:
+            assert errors[0] == errors[1]
 
 
 def test_detector_follows_the_light_of_the_whole_frame(monkeypatch):
