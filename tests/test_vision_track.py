@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from vision import Blob, GoalFrame, Point3, Tracker, camera_rig, project
-from vision._track import REST_MIN, Observation, best_split, rest_start
+from vision._track import REST_MIN, Observation, best_split, ends_at_rest, rest_start
 
 FPS = 240.0
 RADIUS_M = 0.11
@@ -89,12 +89,34 @@ def test_a_ball_at_rest_throughout_or_only_just_stopped_is_not_cut(rig):
     assert rest_start(obs) is None
 
 
-def _fit(segment, margin_m, sigma_m, at_rest=False):
+def _fit(segment, margin_m, sigma_m, at_rest=False, ends_at_rest=False):
     from vision import SegmentFit
 
     return SegmentFit(1, segment, True, (0.0, 0.1), margin_m, sigma_m, 0.1,
                       np.array([0.0, 0.1, RADIUS_M]), None, None, None, 1.0, 1.0, 10,
-                      at_rest=at_rest)
+                      at_rest=at_rest, ends_at_rest=ends_at_rest)
+
+
+def test_a_roll_that_ends_at_rest(rig):
+    from vision._crossing import came_to_rest
+
+    _, cameras = rig
+    rng = np.random.default_rng(5)
+    moving = _roll(2.0, 12)
+    for n_still, expected in ((REST_MIN, True), (REST_MIN - 1, False)):
+        rest = np.repeat(moving[-1:], n_still, axis=0)
+        obs = _observations(cameras, np.concatenate([moving, rest]), rng, still_from=12)
+        assert ends_at_rest(obs) is expected
+        assert came_to_rest(True, None, obs) is expected
+    assert not ends_at_rest(_observations(cameras, _roll(0.5, 30), rng))
+    # A keeper's hands on the ball at rest: its blob jumps by a pixel from frame to frame, so
+    # the images show no rest; the roll's fit, stopped, does (the rolling model's rest
+    # speed), and one still rolling at 0.3 m/s has not.
+    held = _observations(cameras, np.repeat(moving[-1:], 20, axis=0), rng, white_px=1.0)
+    assert not ends_at_rest(held)
+    assert came_to_rest(True, np.zeros((3, 3)), held)
+    assert not came_to_rest(True, np.array([[0.0, 0.3, 0.0]]), held)
+    assert not came_to_rest(False, np.zeros((3, 3)), held)  # a flight is never at rest
 
 
 def test_no_goal_needs_every_segment_certainly_short():
@@ -111,6 +133,11 @@ def test_no_goal_needs_every_segment_certainly_short():
     # A clearance's first four frames, loosely fitted while moving: its ends are its
     # neighbours' (seen better there), so it leaves no doubt.
     assert no_goal_doubt([deepest, _fit(2, -0.098, 0.044)], deepest) is None
+    # A roll on past the approach's last frame (a keeper's hands hiding it from one camera)
+    # that ends at rest, seen by the other alone: its rest is the last word on the margin.
+    held = _fit(2, -0.022, 1.29, ends_at_rest=True)
+    assert no_goal_doubt([far, deepest, held], deepest) is held
+    assert no_goal_doubt([far, deepest, _fit(2, -0.022, 1.29)], deepest) is None
 
 
 def test_one_camera_sees_a_ball_at_rest_once(rig):

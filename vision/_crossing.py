@@ -32,8 +32,9 @@ from ._fit import (
     pad_observations,
 )
 from ._goal import GoalFrame
+from ._motion import REST_SPEED_MPS
 from ._reconstruct import point_from_size
-from ._track import Track, at_rest, kinematic_fit, kinematic_fit_free
+from ._track import Track, at_rest, ends_at_rest, kinematic_fit, kinematic_fit_free
 
 # What the fit's covariance does not contain: calibration and detector biases, m.
 SYSTEMATIC_SIGMA_M = 0.002
@@ -105,6 +106,28 @@ class SegmentFit:
     through_mouth: bool = True
     # Every camera saw the ball still throughout the fitted window (a ball at rest).
     at_rest: bool = False
+    # Every camera saw the ball still at the window's end (it came to rest there, however it
+    # moved before: a ball that a keeper's hands or a wall stop).
+    ends_at_rest: bool = False
+
+
+def came_to_rest(rolling: bool, reach_v_mps: np.ndarray | None, window: list) -> bool:
+    """Whether a segment's ball ends at rest: a roll seen still at its end in every camera
+    (:func:`~vision._track.ends_at_rest`), or whose fit has come to rest there (slower than
+    the rolling model's own rest speed, under which its resistance fades out: under 1.3 mm
+    from where it halts). A keeper's hands on a ball at rest change its blob from frame to
+    frame, so the images alone do not always show that rest.
+
+    Arguments:
+        rolling: the segment was fitted as a roll.
+        reach_v_mps: the fitted velocities from the last observation on, m/s (or None).
+        window: the fitted observations, in time order.
+    """
+    if not rolling:
+        return False
+    stopped = (reach_v_mps is not None and len(reach_v_mps) > 0
+               and float(np.linalg.norm(reach_v_mps[0])) < REST_SPEED_MPS)
+    return stopped or ends_at_rest(window)
 
 
 class SegmentFitter:
@@ -250,6 +273,7 @@ class SegmentFitter:
         if use_size and not on_ground:
             fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling)
         fit.at_rest = rolling and at_rest(window)
+        fit.ends_at_rest = came_to_rest(rolling, fit.reach_v_mps, window)
         if use_size and fit.at_rest:
             fit = self._lone_rest_doubt(fit, window, next(iter(cams_seen)))
         return fit

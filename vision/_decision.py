@@ -109,12 +109,14 @@ def no_goal_doubt(fits: list[SegmentFit], deepest: SegmentFit) -> SegmentFit | N
     A ball that ends at rest lies where it came to its deepest: its rest is the play's last
     word on the margin, however well the approach before it was seen. So no goal needs the
     rest certainly short too, not only the deepest segment (a ball at rest seen by one
-    camera, after a closer look at its approach, may lie over the line). Returns the fit at
+    camera, after a closer look at its approach, may lie over the line; or a segment that
+    rolls on past the deepest one's last frame, hidden by a keeper's hands, and comes to
+    rest). Returns the fit at or ending at
     rest other than ``deepest`` (with a finite uncertainty) whose ``margin + K_SIGMA sigma``
     reaches furthest past the line, when that is at or past it; else None. (A short, loose
     segment in motion, a clearance's first frames, is no such doubt: its ends are the
     neighbours' and better seen there.)"""
-    doubt = [f for f in fits if f is not deepest and f.at_rest
+    doubt = [f for f in fits if f is not deepest and (f.at_rest or f.ends_at_rest)
              and math.isfinite(f.margin_sigma_m)
              and f.margin_m + K_SIGMA * f.margin_sigma_m >= 0.0]
     return max(doubt, key=lambda f: f.margin_m + K_SIGMA * f.margin_sigma_m, default=None)

@@ -271,6 +271,12 @@ def at_rest(observations: list) -> bool:
     return len(observations) >= REST_MIN and _still_since(observations)[0] == 0
 
 
+def ends_at_rest(observations: list) -> bool:
+    """Whether the observations end with the ball still in every camera (see ``REST_PX``)
+    for at least ``REST_MIN`` of them, whatever it did before."""
+    return len(observations) - _still_since(observations)[0] >= REST_MIN
+
+
 def rest_start(observations: list, min_before: int = 4) -> int | None:
     """Where the ball came to rest, if it ends a run of observations at rest after moving.
 
