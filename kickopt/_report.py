@@ -43,9 +43,10 @@ def contacts_to_list(flight: Flight) -> list[dict[str, Any]]:
 
 
 def describe(outcome: str, contacts: list[dict[str, Any]], end_reason: str,
-             goal_t_s: float | None) -> str:
+             goal_t_s: float | None, on_line: bool = False) -> str:
     """How the outcome came about, in words: ``"in off the right post"``, ``"off the bar
-    and out"``, ``"into the side netting"``, ..."""
+    and out"``, ``"into the side netting"``, ... (``on_line``: the ball ended over part of
+    the goal line.)"""
     frame = [c for c in contacts if c["surface"] in ("post", "bar")]
     if outcome == "goal":
         before = [c for c in frame if goal_t_s is None or c["t"] <= goal_t_s]
@@ -72,16 +73,23 @@ def describe(outcome: str, contacts: list[dict[str, Any]], end_reason: str,
         return "blocked by the wall"
     if end_reason == "out-of-play":
         return "out over the touch line"
+    if end_reason == "stopped" and on_line:
+        return "stopped on the goal line, not wholly over it"
     return {"stopped": "stopped before the goal line", "t-max": "still short at t_max"}.get(
         end_reason, "never wholly over the line")
 
 
-def flight_to_dict(flight: Flight, *, model: str, integrator: str) -> dict[str, Any]:
+def flight_to_dict(flight: Flight, *, model: str, integrator: str,
+                   ball_radius_m: float | None = None,
+                   line_width_m: float | None = None) -> dict[str, Any]:
     """The ``kickopt simulate --json`` object (without the ``kick`` key, which the CLI adds).
 
     Arguments:
         flight: an unbatched flight.
         model, integrator: their CLI names.
+        ball_radius_m, line_width_m: the ball's radius and the goal line's width (its
+            goal-side edge at y = 0), m: with them a ball that stops over part of the line
+            is said to (without, only one whose centre is past y = 0).
 
     Returns:
         JSON-ready dict: outcome, crossing, apex, landing, speeds, margin, ...
@@ -107,9 +115,12 @@ def flight_to_dict(flight: Flight, *, model: str, integrator: str) -> dict[str, 
     contacts = contacts_to_list(f)
     reason = END_REASONS[int(f.end_reason)]
     ex, ey, ez = (float(v) for v in np.asarray(f.end_position_m))
+    # Over part of the line: the ball's goal-side point past its outer edge (y = -width).
+    on_line = (ey > 0.0 if ball_radius_m is None or line_width_m is None
+               else ey + ball_radius_m > -line_width_m)
     return {
         "outcome": outcome,
-        "outcome_detail": describe(outcome, contacts, reason, _num(f.goal_t_s)),
+        "outcome_detail": describe(outcome, contacts, reason, _num(f.goal_t_s), on_line),
         "crossing": crossing,
         "apex": {"t": float(f.apex_t_s), "x": ax, "y": ay, "z": az},
         "landing": landing,
@@ -143,8 +154,11 @@ def flight_table(report: dict[str, Any]) -> str:
         ]
     else:
         rows.append(("crossing", "never reaches the goal line"))
-    rows.append(("margin", f"{report['margin_m']:+.3f} m (> 0: inside the clean-entry opening)"))
     depth = report["depth_past_line_m"]
+    where = ("where its centre crossed the goal plane; " if c is not None and depth < 0
+             else "")
+    rows.append(("margin", f"{report['margin_m']:+.3f} m ({where}> 0: inside the clean-entry "
+                           "opening)"))
     rows.append(("whole ball past line", f"{depth:+.3f} m" + ("" if depth >= 0 else
                                                              " (never wholly over it)")))
     if report["wall_clearance_m"] is not None:

@@ -46,6 +46,21 @@ def test_json_contract_and_round_trip_with_the_api(capsys):
     assert report["depth_past_line_m"] == pytest.approx(float(flight.depth_past_line_m))
 
 
+@pytest.mark.parametrize("y_m, detail", [
+    (0.05, "stopped on the goal line, not wholly over it"),   # centre past the line's edge
+    (-0.20, "stopped on the goal line, not wholly over it"),  # 2 cm of it over the line
+    (-0.24, "stopped before the goal line"),                  # 1 cm short of the line
+])
+def test_a_ball_at_rest_on_the_line_is_said_to_be_there(capsys, y_m, detail):
+    # Law 1: a 12 cm line whose goal-side edge is y = 0; a 0.11 m ball placed at rest.
+    code, out, err = run(capsys, "simulate", "--scenario", "penalty", "--speed", "0",
+                         "--elevation", "0", "--from", f"0,{y_m}", "--json")
+    report = json.loads(out)
+    assert code == 0, err
+    assert report["outcome"] == "short" and report["outcome_detail"] == detail
+    assert report["depth_past_line_m"] == pytest.approx(y_m - 0.11, abs=1e-6)
+
+
 def test_skidding_penalty_and_a_contact_in_words(capsys):
     # The reported kick: low, it skids in off the grass (a goal), and the table says how.
     code, out, err = run(capsys, "simulate", "--scenario", "penalty", "--speed", "25",

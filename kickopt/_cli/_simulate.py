@@ -63,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     kick = Kick.from_cli_units(args.speed, args.elevation, args.azimuth, args.sidespin,
                                args.topspin, args.riflespin)
     flight = simulate(kick, scenario, model, integrator, save_samples=args.plot is not None)
-    report = flight_to_dict(flight, model=model.name, integrator=integrator.name)
+    report = flight_to_dict(flight, model=model.name, integrator=integrator.name,
+                            ball_radius_m=float(scenario.ball_radius_m),
+                            line_width_m=float(scenario.line_width_m))
     report["scenario"] = scenario.name
     report["preset"] = scenario.preset
     report["surface"] = scenario.surface.name
