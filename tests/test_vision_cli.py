@@ -115,6 +115,18 @@ def test_a_reader_that_goes_away_is_no_internal_error():
     assert proc.returncode == 141 and proc.stderr == ""
 
 
+def test_seed_and_baud_out_of_range_name_their_flag(tmp_path, capsys):
+    for value in ("-1", "4294967296"):
+        code, _, err = run(capsys, "render", "--scene", "shot", "--seed", value, "--out",
+                           str(tmp_path / "clip"))
+        assert code == 2 and "--seed" in err and "[0, 4294967295]" in err
+        assert len(err.splitlines()) == 1
+    assert not (tmp_path / "clip").exists()
+    code, _, err = run(capsys, "judge", "--calibration", str(tmp_path / "calib.json"),
+                       "--video", str(tmp_path / "cam0.mp4"), "--baud", "-5")
+    assert code == 2 and "--baud -5" in err and len(err.splitlines()) == 1
+
+
 def test_render_a_given_track_and_bad_flags(tmp_path, capsys):
     rvec, tvec = look_at((8.0, -3.0, 3.0), (0.0, -1.0, 0.5))
     cam = Camera("side", (320, 180), intrinsics((320, 180), 60.0), np.zeros(5), rvec, tvec,

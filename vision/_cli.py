@@ -18,7 +18,15 @@ import threading
 import time
 from pathlib import Path
 
-from kickopt._cli._args import CliError, check_output_path, check_range, finite, integer, quote
+from kickopt._cli._args import (
+    CliError,
+    check_output_path,
+    check_range,
+    finite,
+    integer,
+    quote,
+    seed,
+)
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -73,8 +81,9 @@ def _register_render(sub) -> None:
     p.add_argument("--fps", type=finite, default=240.0, help="frame rate, 10-1000 frames/s")
     p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH",
                    help="image size, 64x48 to 3840x2160")
-    p.add_argument("--seed", type=integer, default=0,
-                   help="random seed: camera poses, lighting, textures, blur, noise")
+    p.add_argument("--seed", type=seed, default=0,
+                   help="random seed, 0 to 4294967295: camera poses, lighting, textures, "
+                        "blur, noise")
     p.add_argument("--decoys", action="store_true",
                    help="add a stationary second ball in the net and a round object moving "
                         "behind the line")
@@ -283,7 +292,8 @@ def _register_judge(sub) -> None:
     p.add_argument("--key", default=None, help="the wristband's key file (from `band pair`)")
     p.add_argument("--state-dir", type=Path, default=None,
                    help="wristband link state (default $XDG_STATE_HOME/kickopt)")
-    p.add_argument("--baud", type=integer, default=9600, help="wristband serial speed")
+    p.add_argument("--baud", type=integer, default=9600,
+                   help="wristband serial speed, 50 to 4000000 baud")
     p.set_defaults(run=_run_judge)
 
 
@@ -317,6 +327,8 @@ def _run_judge(args: argparse.Namespace) -> int:
         raise CliError("--realtime paces video files; live cameras are real time already")
     if (args.port is None) != (args.key is None):
         raise CliError("--port and --key go together (the wristband and its key)")
+    # The band commands' range (kickopt band --help): pyserial's own complaint names no flag.
+    check_range("--baud", args.baud, 50, 4_000_000, unit="baud")
     if args.duration is not None:
         check_range("--duration", args.duration, 0.0, 1e6, open_lo=True, unit="s")
     check_output_path("--track", args.track, (".csv",))
