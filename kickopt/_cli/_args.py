@@ -123,6 +123,13 @@ def seed(text: str) -> int:
     return value
 
 
+def _number(x: float) -> str:
+    # Whole numbers in full (a chunk of 16777216, not 1.67772e+07), others as %g.
+    if math.isfinite(x) and x == int(x) and abs(x) < 1e16:
+        return str(int(x))
+    return f"{x:g}"
+
+
 def check_range(flag: str, value: float, lo: float, hi: float, *, open_lo=False, open_hi=False,
                 unit: str = "") -> None:
     """Raise a one-line :class:`CliError` when ``value`` is outside ``lo..hi``."""
@@ -130,7 +137,8 @@ def check_range(flag: str, value: float, lo: float, hi: float, *, open_lo=False,
     above = value >= hi if open_hi else value > hi
     if below or above:
         left, right = ("(" if open_lo else "["), (")" if open_hi else "]")
-        raise CliError(f"{flag} {value:g} is outside the valid range {left}{lo:g}, {hi:g}{right}"
+        raise CliError(f"{flag} {_number(value)} is outside the valid range "
+                       f"{left}{_number(lo)}, {_number(hi)}{right}"
                        f"{' ' + unit if unit else ''}")
 
 
