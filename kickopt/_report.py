@@ -79,17 +79,15 @@ def describe(outcome: str, contacts: list[dict[str, Any]], end_reason: str,
         end_reason, "never wholly over the line")
 
 
-def flight_to_dict(flight: Flight, *, model: str, integrator: str,
-                   ball_radius_m: float | None = None,
-                   line_width_m: float | None = None) -> dict[str, Any]:
+def flight_to_dict(flight: Flight, *, model: str, integrator: str, ball_radius_m: float,
+                   line_width_m: float) -> dict[str, Any]:
     """The ``kickopt simulate --json`` object (without the ``kick`` key, which the CLI adds).
 
     Arguments:
         flight: an unbatched flight.
         model, integrator: their CLI names.
         ball_radius_m, line_width_m: the ball's radius and the goal line's width (its
-            goal-side edge at y = 0), m: with them a ball that stops over part of the line
-            is said to (without, only one whose centre is past y = 0).
+            goal-side edge at y = 0), m: a ball that stops over part of the line is said to.
 
     Returns:
         JSON-ready dict: outcome, crossing, apex, landing, speeds, margin, ...
@@ -116,8 +114,7 @@ def flight_to_dict(flight: Flight, *, model: str, integrator: str,
     reason = END_REASONS[int(f.end_reason)]
     ex, ey, ez = (float(v) for v in np.asarray(f.end_position_m))
     # Over part of the line: the ball's goal-side point past its outer edge (y = -width).
-    on_line = (ey > 0.0 if ball_radius_m is None or line_width_m is None
-               else ey + ball_radius_m > -line_width_m)
+    on_line = ey + ball_radius_m > -line_width_m
     return {
         "outcome": outcome,
         "outcome_detail": describe(outcome, contacts, reason, _num(f.goal_t_s), on_line),
