@@ -92,9 +92,10 @@ def test_a_ball_at_rest_throughout_or_only_just_stopped_is_not_cut(rig):
 def _fit(segment, margin_m, sigma_m, at_rest=False, ends_at_rest=False):
     from vision import SegmentFit
 
+    # As SegmentFitter sets them: a ball at rest throughout also ends at rest.
     return SegmentFit(1, segment, True, (0.0, 0.1), margin_m, sigma_m, 0.1,
                       np.array([0.0, 0.1, RADIUS_M]), None, None, None, 1.0, 1.0, 10,
-                      at_rest=at_rest, ends_at_rest=ends_at_rest)
+                      at_rest=at_rest, ends_at_rest=ends_at_rest or at_rest)
 
 
 def test_a_roll_that_ends_at_rest(rig):

@@ -116,7 +116,8 @@ def no_goal_doubt(fits: list[SegmentFit], deepest: SegmentFit) -> SegmentFit | N
     reaches furthest past the line, when that is at or past it; else None. (A short, loose
     segment in motion, a clearance's first frames, is no such doubt: its ends are the
     neighbours' and better seen there.)"""
-    doubt = [f for f in fits if f is not deepest and (f.at_rest or f.ends_at_rest)
+    # (A segment at rest throughout also ends at rest: ``ends_at_rest`` covers both.)
+    doubt = [f for f in fits if f is not deepest and f.ends_at_rest
              and math.isfinite(f.margin_sigma_m)
              and f.margin_m + K_SIGMA * f.margin_sigma_m >= 0.0]
     return max(doubt, key=lambda f: f.margin_m + K_SIGMA * f.margin_sigma_m, default=None)
