@@ -216,17 +216,24 @@ def test_edge_fit_keeps_the_streak_within_the_motion():
         assert fit[3] == pytest.approx(r, abs=0.03)
 
 
+def _detector_on_grass(size):
+    """A detector of the shot scene's camera (seed 1) at ``size`` whose background is plain
+    grass; returns it, the grass colour and the background image."""
+    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=size).cameras[0]
+    det = BallDetector(cam, GOAL)
+    grass = np.array((50.0, 120.0, 60.0))
+    bg = np.zeros((size[1], size[0], 3), np.uint8)
+    bg[:] = grass.astype(np.uint8)
+    det.initialise([_frame(bg)] * 3)
+    return det, grass, bg
+
+
 def test_detector_places_a_ball_at_rest_with_a_boot_against_it():
     # A still ball (anti-aliased disc, lit from the upper right) with a dark boot against its
     # lower left: the blob's moments make a streak of it, 13 px long; the fit free to keep
     # that streak puts the centre 4-5 px towards the boot. The tracker's bound for a ball at
     # rest (no streak) leaves the disc through the ball's own edge.
-    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360)).cameras[0]
-    det = BallDetector(cam, GOAL)
-    grass = np.array((50.0, 120.0, 60.0))
-    bg = np.zeros((360, 640, 3), np.uint8)
-    bg[:] = grass.astype(np.uint8)
-    det.initialise([_frame(bg)] * 3)
+    det, grass, _ = _detector_on_grass((640, 360))
     r, cx, cy = 12.0, 400.26, 100.9
     yy, xx = np.mgrid[0:360, 0:640].astype(float)
     boot = np.clip((1.0 - np.hypot((xx - cx + 0.9 * r) / (0.9 * r),
@@ -251,12 +258,8 @@ def test_detector_places_a_ball_on_the_ground_without_the_shade_beside_it(monkey
     # beside it is left out; in the air (the same fringe, 1 m up) nothing is.
     import vision._detect as detect
 
-    cam = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(1280, 720)).cameras[0]
-    det = BallDetector(cam, GOAL)
-    grass = np.array((50.0, 120.0, 60.0))
-    bg = np.zeros((720, 1280, 3), np.uint8)
-    bg[:] = grass.astype(np.uint8)
-    det.initialise([_frame(bg)] * 3)
+    det, grass, bg = _detector_on_grass((1280, 720))
+    cam = det.camera
     reaches = (detect.GROUND_REACH_RADII, 0.0)
     for centre, on_ground in (([0.5, -0.3, R], True), ([-1.5, -2.0, R], True),
                               ([0.5, -0.3, 1.0], False)):
