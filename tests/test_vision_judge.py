@@ -147,13 +147,6 @@ def test_broken_input(clips, capsys, tmp_path):
     code = main(["judge", "--calibration", str(bad), "--video", str(cam0), "--video", str(cam1)])
     err = capsys.readouterr().err
     assert code == 2 and "is 480x270 but calibration camera 'cam0' is 640x360" in one_error(err)
-    # A frame rate the video does not have.
-    calib = json.loads((clip / "calib.json").read_text())
-    for cam in calib["cameras"]:
-        cam["fps"] = 60.0
-    bad.write_text(json.dumps(calib))
-    code = main(["judge", "--calibration", str(bad), "--video", str(cam0), "--video", str(cam1)])
-    assert code == 2 and "frames/s but calibration" in one_error(capsys.readouterr().err)
     # Too many videos, and NAME=PATH with an unknown camera.
     code, _, err = judge(capsys, clip, videos=[cam0, cam1, cam1])
     assert code == 2 and "the calibration has 2 cameras" in one_error(err)
@@ -259,3 +252,57 @@ def test_bounded_memory_restarts_long_tracks(clips, monkeypatch):
     assert len(judge.tracker.history) >= 2
     assert all(len(t.observations) <= 41 for t in judge.tracker.history)
     assert [d.verdict.value for d in decisions] == ["goal"]
+
+
+def test_container_rate_and_image_sequences(clips, capsys, tmp_path):
+    import cv2
+
+    from vision import FileSource
+    from vision._video import VideoError, image_sequence
+
+    clip = clips["goal"]
+    truth = json.loads((clip / "truth.json").read_text())
+    # The calibration times the frames (frame i at t0 + i / fps); a container that says
+    # otherwise (a muxer's default) is reported in a note, and the clip is judged.
+    camera = replace(load_calibration(clip / "calib.json").cameras[0], fps=100.0)
+    source = FileSource(clip / "cam0.mp4", camera, 0)
+    first, second = source.next(), source.next()
+    source.close()
+    assert "says 120 frames/s; its frames are timed at the calibration's 100" in source.rate_note
+    assert (first.index, second.index) == (0, 1) and second.t_s - first.t_s == pytest.approx(0.01)
+    # Each camera's frames as numbered PNGs (a folder, and a printf pattern): judged as the
+    # video they came from.
+    import av
+
+    folders = []
+    for k in (0, 1):
+        folder = tmp_path / f"png{k}"
+        folder.mkdir()
+        with av.open(str(clip / f"cam{k}.mp4")) as c:
+            for i, f in enumerate(c.decode(video=0)):
+                cv2.imwrite(str(folder / f"frame{i + 3:04d}.png"), f.to_ndarray(format="bgr24"))
+        folders.append(folder)
+    count = len(list(folders[0].iterdir()))
+    assert image_sequence(folders[0]) == (str(folders[0] / "frame%04d.png"), 3, count)
+    assert image_sequence(folders[0] / "frame%04d.png")[1:] == (3, count)
+    assert image_sequence(clip / "cam0.mp4") is None
+    code, out, err = judge(capsys, clip, "--json", videos=[folders[0],
+                                                          folders[1] / "frame%04d.png"])
+    assert code == 0, err
+    goal = [e for e in lines(out) if e["event"] == "goal"]
+    assert len(goal) == 1 and abs(goal[0]["t"] - truth["crossing"]["t"]) < 1.0 / FPS
+    assert lines(out)[-1]["frames"] == 2 * count
+    # A gap would shift every later frame's time: refused, as are patterns that match nothing.
+    (folders[0] / "frame0010.png").unlink()
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for name in ("a001.png", "a002.png", "b001.jpg"):
+        (mixed / name).write_bytes(b"")
+    for bad, words in ((folders[0], "image 10 of the sequence is missing"),
+                       (folders[1] / "frame%d.png", "no image matches the pattern"),
+                       (folders[1] / "f%d%d.png", "a pattern holds one %d"),
+                       (mixed, "more than one sequence of images")):
+        with pytest.raises(VideoError, match=words):
+            image_sequence(bad)
+    code, _, err = judge(capsys, clip, videos=[folders[0], folders[1]])
+    assert code == 2 and "image 10 of the sequence is missing" in one_error(err)

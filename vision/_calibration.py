@@ -181,10 +181,11 @@ def _number(value, where: str, lo: float = -math.inf, hi: float = math.inf,
     return value
 
 
-def _vector(value, where: str, lengths: tuple[int, ...]) -> np.ndarray:
+def _vector(value, where: str, lengths: tuple[int, ...], also: str = "") -> np.ndarray:
     if not isinstance(value, list) or len(value) not in lengths:
         wanted = " or ".join(str(n) for n in lengths)
-        raise CalibrationError(f"{where} must be a list of {wanted} numbers")
+        suffix = f" {also}" if also else ""
+        raise CalibrationError(f"{where} must be a list of {wanted} numbers{suffix}")
     return np.array([_number(v, f"{where}[{i}]") for i, v in enumerate(value)])
 
 
@@ -227,7 +228,11 @@ def camera_from_dict(obj: Any, where: str = "cameras[0]") -> Camera:
     if not (-size[0] <= cx <= 2 * size[0] and -size[1] <= cy <= 2 * size[1]):
         raise CalibrationError(f"{where}.K principal point ({cx:g}, {cy:g}) is far outside the "
                                f"{size[0]}x{size[1]} image")
-    dist = _vector(obj["dist"], f"{where}.dist", DISTORTION_LENGTHS)
+    if obj["dist"] == []:
+        # OpenCV reads empty coefficients as a lens without distortion.
+        obj = {**obj, "dist": [0.0] * 5}
+    dist = _vector(obj["dist"], f"{where}.dist", DISTORTION_LENGTHS,
+                   "(or [] for no distortion)")
     if np.any(np.abs(dist) > 100.0):
         raise CalibrationError(f"{where}.dist coefficients must lie within [-100, 100]")
     rvec = _vector(obj["rvec"], f"{where}.rvec", (3,))

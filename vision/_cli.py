@@ -366,6 +366,8 @@ def _run_judge(args: argparse.Namespace) -> int:
                 sources.append(CameraSource(device, cam, k))
             else:
                 sources.append(FileSource(value, cam, k, realtime=args.realtime))
+                if sources[-1].rate_note:
+                    print(f"kickopt judge: note: {sources[-1].rate_note}", file=sys.stderr)
     except VideoError as exc:
         for s in sources:
             s.close()

@@ -11,6 +11,7 @@ stream that breaks off (reported by the reader as ``truncated``).
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from collections import deque
@@ -58,7 +59,10 @@ def _plane(plane, height: int, width: int) -> np.ndarray:
 
 
 class FileSource:
-    """Frames of a video file, decoded with PyAV in a background thread.
+    """Frames of a video file or an image sequence, decoded with PyAV in a background thread.
+
+    An image sequence is a folder of numbered images (``frame00000.png``, ...) or a printf
+    pattern (``frames/%05d.png``); its frame ``i`` is its ``i``-th number in order.
 
     Arguments:
         path: the file.
@@ -67,14 +71,13 @@ class FileSource:
         realtime: deliver frames no faster than the camera's rate (a rehearsal of a live
             session: latency is then measured as a live one would be).
         queue_frames: the most decoded frames held (bounded memory).
-        check_rate: refuse a file whose frame rate differs from the calibration's.
 
     Raises:
         VideoError: the file is missing, not a video, or does not match the camera.
     """
 
     def __init__(self, path, camera: Camera, camera_index: int, *, realtime: bool = False,
-                 queue_frames: int = 16, check_rate: bool = True):
+                 queue_frames: int = 16):
         import av
 
         self.path = Path(path)
@@ -82,12 +85,21 @@ class FileSource:
         self.camera_index = camera_index
         self.realtime = realtime
         self.name = str(path)
-        if not self.path.exists():
-            raise VideoError(f"video {path}: no such file")
-        if not self.path.is_file():
-            raise VideoError(f"video {path}: not a regular file")
+        images = image_sequence(self.path)
+        if images is None:
+            if not self.path.exists():
+                raise VideoError(f"video {path}: no such file")
+            if not self.path.is_file():
+                raise VideoError(f"video {path}: not a regular file")
         try:
-            self.container = av.open(str(self.path), "r")
+            if images is None:
+                self.container = av.open(str(self.path), "r")
+            else:
+                # FFmpeg's image2 demuxer: frame i is the image numbered start + i, at the
+                # calibration's rate (an image file states none).
+                pattern, start, _ = images
+                self.container = av.open(pattern, "r", format="image2", options={
+                    "start_number": str(start), "framerate": f"{camera.fps:.12g}"})
         except (av.error.FFmpegError, OSError, ValueError) as exc:
             raise VideoError(f"video {path}: cannot be opened as a video ({_reason(exc)})") \
                 from None
@@ -109,12 +121,17 @@ class FileSource:
                              f"{camera.name!r} is {camera.width}x{camera.height}")
         rate = self.stream.average_rate or self.stream.guessed_rate
         self.file_fps = float(rate) if rate else None
-        if check_rate and self.file_fps and abs(self.file_fps - camera.fps) > 0.01 * camera.fps:
-            self.container.close()
-            raise VideoError(f"video {path} runs at {self.file_fps:g} frames/s but calibration "
-                             f"camera {camera.name!r} says {camera.fps:g}: the frame times "
-                             f"would be wrong (fix 'fps' in the calibration)")
+        self.rate_note: str | None = None
+        if self.file_fps and abs(self.file_fps - camera.fps) > 0.01 * camera.fps:
+            # The calibration is the contract (frame i at t0 + i / fps); a container's rate
+            # is often a muxer's default (25 for frames written from images), so it is
+            # reported, not trusted.
+            self.rate_note = (f"video {path} says {self.file_fps:g} frames/s; its frames "
+                              f"are timed at the calibration's {camera.fps:g} for camera "
+                              f"{camera.name} (frame i at t0 + i / fps)")
         self.frames_expected = int(self.stream.frames) if self.stream.frames else None
+        if images is not None:
+            self.frames_expected = images[2]
         if self.frames_expected is None and self.file_fps:
             # Containers without a frame count (Matroska) still state their duration.
             duration = None
@@ -328,6 +345,68 @@ def synchronised(sources, *, max_skew_frames: float = 0.5) -> Iterator[list[Fram
             else:
                 group.append(None)
         yield group
+
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
+
+
+def image_sequence(path: Path) -> tuple[str, int, int] | None:
+    """The image2 pattern, first number and count of an image sequence (None if not one).
+
+    Arguments:
+        path: a folder of numbered images, or a printf pattern such as ``frames/%05d.png``.
+
+    Returns:
+        ``(pattern, start, count)``, or None where ``path`` names no folder or pattern.
+
+    Raises:
+        VideoError: the folder holds no numbered images, several kinds, or a gap.
+    """
+    if "%" in path.name and not path.exists():
+        match = re.fullmatch(r"(.*)%(0?)(\d*)d(.*)", path.name)
+        if match is None or "%" in match.group(1) + match.group(4):
+            raise VideoError(f"video {path}: a pattern holds one %d (e.g. frames/%05d.png)")
+        if not path.parent.is_dir():
+            raise VideoError(f"video {path}: directory {path.parent} does not exist")
+        head, zero, width, tail = match.groups()
+        numbered = re.compile(re.escape(head) + r"(\d+)" + re.escape(tail))
+        spec = f"%{zero}{width}d"
+        # Only names the pattern writes (FFmpeg formats each number with it: "%d" is not 00007).
+        numbers = sorted(int(m.group(1)) for f in path.parent.iterdir()
+                         if (m := numbered.fullmatch(f.name))
+                         and spec % int(m.group(1)) == m.group(1))
+        if not numbers:
+            raise VideoError(f"video {path}: no image matches the pattern")
+        return str(path), numbers[0], _count_without_gap(path, numbers)
+    if not path.is_dir():
+        return None
+    found: dict[tuple[str, str, int], list[int]] = {}
+    for f in path.iterdir():
+        m = re.fullmatch(r"(.*?)(\d+)(\.[A-Za-z]+)", f.name)
+        if f.is_file() and m and m.group(3).lower() in IMAGE_SUFFIXES:
+            found.setdefault((m.group(1), m.group(3), len(m.group(2))), []).append(
+                int(m.group(2)))
+    if not found:
+        raise VideoError(f"video {path} is a folder with no numbered images in it "
+                         f"({', '.join(IMAGE_SUFFIXES)})")
+    if len({(head, tail) for head, tail, _ in found}) > 1:
+        raise VideoError(f"video {path}: the folder holds more than one sequence of images "
+                         f"({', '.join(sorted({h + '#' + t for h, t, _ in found}))})")
+    head, tail, width = max(found, key=lambda key: len(found[key]))
+    if len(found) > 1:  # numbers of several widths: unpadded (1.png, ..., 10.png)
+        pattern, numbers = f"{head}%d{tail}", sorted(n for v in found.values() for n in v)
+    else:
+        pattern, numbers = f"{head}%0{width}d{tail}", sorted(found[(head, tail, width)])
+    target = path / pattern
+    return str(target), numbers[0], _count_without_gap(target, numbers)
+
+
+def _count_without_gap(pattern: Path, numbers: list[int]) -> int:
+    gaps = [a for a, b in zip(numbers[:-1], numbers[1:], strict=True) if b != a + 1]
+    if gaps:
+        raise VideoError(f"video {pattern}: image {gaps[0] + 1} of the sequence is missing "
+                         f"(frame i is image start + i: a gap would shift every later frame)")
+    return len(numbers)
 
 
 def _reason(exc: BaseException) -> str:
