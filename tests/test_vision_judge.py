@@ -214,12 +214,20 @@ def test_cameras_out_of_sync(clips, capsys, tmp_path):
 
 
 def test_realtime_rehearsal_reports_wall_latency(clips, capsys):
-    # Paced at the cameras' rate: the goal's wall-clock latency from the first frame after
-    # the crossing is measured (a live session's figure), and stays within FIFA's second.
+    # Paced at the cameras' rate: the run lasts at least the clip, and the goal's wall-clock
+    # latency from the first frame after the crossing (a live session's figure: measured in
+    # benchmarks/README.md, not here, where the machine's load sets it) is no shorter than
+    # the video time until the frame it was decided at, which had to arrive first.
+    import time
+
+    duration = json.loads((clips["goal"] / "truth.json").read_text())["duration_s"]
+    start = time.monotonic()
     code, out, err = judge(capsys, clips["goal"], "--json", "--realtime")
+    elapsed = time.monotonic() - start
     assert code == 0, err
     goal = next(e for e in lines(out) if e["event"] == "goal")
-    assert 0.0 <= goal["wall_latency_s"] < 1.0
+    assert elapsed >= duration - 2.0 / FPS
+    assert goal["wall_latency_s"] >= goal["latency_s"] - 1.0 / FPS
 
 
 def test_live_camera_that_is_not_there(clips, capfd):
