@@ -21,6 +21,10 @@ rig with looks beyond the renderer's random ranges: low sun, dim drifting light,
 frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps) and
 ``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal).
 
+``--mixed 240,120`` judges a handful of the ``2cam-240`` kicks (shots, post, bar, stopped,
+cleared) twice: as rendered at 240 + 240 and with the cameras at the given rates (group
+``2cam-240+120``; the same kicks, looks and poses), and prints them side by side.
+
 Run: ``.venv/bin/python benchmarks/bench_judge.py`` (about an hour here under load; ``--quick`` for
 a smaller sample, ``--keep DIR`` to keep the clips, ``--json FILE`` for the per-clip rows).
 """
@@ -47,7 +51,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from vision import RIGS, Judge, load_calibration, make_scene, render_scene  # noqa: E402
-from vision._video import FileSource, synchronised  # noqa: E402
+from vision._video import FileSource, instant_rate, synchronised  # noqa: E402
 
 BAND_M = 0.015
 # Seed 003's kick-speed test (Table 3): distance (m), time (s), speed (m/s), signalled?
@@ -103,6 +107,24 @@ def plan(quick: bool):
     return [entry for entry, in_quick in out if in_quick or not quick]
 
 
+# The kicks of ``--mixed``: (family, seed) of 2cam-240 entries of the plan.
+MIXED_KICKS = [("shot", 1201), ("shot", 2501), ("shot", 3501), ("post", 501), ("bar", 502),
+               ("stopped", 702), ("stopped", 705), ("cleared", 803)]
+
+
+def mixed_plan(rates: tuple[float, ...]):
+    """``MIXED_KICKS`` at 240 + 240 (as in the plan) and at ``rates`` (group ``2cam-A+B``)."""
+    full = {(fam, seed): (kw, decoys) for group, fam, seed, kw, decoys in plan(False)
+            if group == "2cam-240"}
+    name = "2cam-" + "+".join(f"{r:g}" for r in rates)
+    out = []
+    for fam, seed in MIXED_KICKS:
+        kw, decoys = full[(fam, seed)]
+        out.append(("2cam-240", fam, seed, kw, decoys))
+        out.append((name, fam, seed, dict(kw, fps=rates), decoys))
+    return out
+
+
 def build(family, seed, kwargs, decoys, rig="line"):
     if rig != "line":
         kwargs = dict(kwargs, rig=rig)
@@ -149,7 +171,7 @@ def _is_kept(clip: Path, scene) -> bool:
         return False
     kept = load_calibration(clip / "calib.json").cameras
     return len(kept) == len(scene.cameras) and all(
-        np.allclose(a.centre_m, b.centre_m, atol=1e-6)
+        np.allclose(a.centre_m, b.centre_m, atol=1e-6) and a.fps == b.fps and a.t0_s == b.t0_s
         for a, b in zip(kept, scene.cameras, strict=True))
 
 
@@ -166,7 +188,7 @@ def judge_clip(clip: Path, method: str = "lm"):
     instants = 0
     # Steady state: from the instant the backgrounds are built and blended (the first half
     # second of video) to the end, as a long live stream runs.
-    settle = int(0.5 * calib.cameras[0].fps)
+    settle = int(0.5 * instant_rate(calib.cameras))
     t_settled = None
     for group in synchronised(sources):
         instants += 1
@@ -254,7 +276,7 @@ def judge_decoded(clip: Path) -> tuple[float, float]:
         s.close()
     judge = Judge(calib)
     judge.fitter.warm_up()
-    settle = int(0.5 * calib.cameras[0].fps)
+    settle = int(0.5 * instant_rate(calib.cameras))
     cpu0 = time.thread_time()
     cpu_settled = math.nan
     for k, group in enumerate(groups):
@@ -331,6 +353,9 @@ def main() -> int:
                     help="only the judging thread alone on each clip's decoded frames (CPU ms "
                          "per instant, whole clip and after its first 0.5 s): for comparing "
                          "two versions of vision on the same kept clips")
+    ap.add_argument("--mixed", default=None, metavar="FPS,FPS",
+                    help="judge a handful of 2cam-240 kicks at 240 + 240 and at these rates "
+                         "(e.g. 240,120), side by side")
     ap.add_argument("--no-methods", action="store_true",
                     help="skip the LM against L-BFGS comparison (L-BFGS compiles for minutes)")
     ap.add_argument("--clip", type=Path, action="append", default=[],
@@ -342,10 +367,12 @@ def main() -> int:
         for clip in args.clip:
             truth = json.loads((clip / "truth.json").read_text())
             calib = load_calibration(clip / "calib.json")
-            group = (f"{len(calib.cameras)}cam-{calib.cameras[0].fps:.0f}"
+            rates = dict.fromkeys(f"{c.fps:g}" for c in calib.cameras)
+            group = (f"{len(calib.cameras)}cam-{'+'.join(rates)}"
                      if "stress" not in truth["scene"] else "stress-240")
             rows.append(judge_row(clip, group, truth["scene"].split("-")[0], 0, truth["scene"],
-                                  truth, len(calib.cameras), calib.cameras[0].fps, False))
+                                  truth, len(calib.cameras), instant_rate(calib.cameras),
+                                  False))
         report(rows)
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
@@ -355,7 +382,9 @@ def main() -> int:
     rows = []
     print(f"clips in {root}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
           flush=True)
-    for group, family, seed, kwargs, decoys in plan(args.quick):
+    rates = None if args.mixed is None else tuple(float(v) for v in args.mixed.split(","))
+    entries = plan(args.quick) if rates is None else mixed_plan(rates)
+    for group, family, seed, kwargs, decoys in entries:
         if args.only and group != args.only:
             continue
         clip = root / f"{group}-{family}-{seed}"
@@ -376,7 +405,7 @@ def main() -> int:
             continue
         truth = json.loads((clip / "truth.json").read_text())
         row = judge_row(clip, group, family, seed, scene.name, truth, len(scene.cameras),
-                        scene.cameras[0].fps, decoys)
+                        instant_rate(scene.cameras), decoys)
         if family == "seed-kick":
             row["seed_speed_mps"] = kwargs["speed_mps"]
         rows.append(row)
@@ -391,6 +420,11 @@ def main() -> int:
             args.json.write_text(json.dumps(rows, indent=1))
         return 0
     report(rows)
+    if rates is not None:
+        side_by_side(rows)
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1))
+        return 0
     # Decoding alone on the first full-size two-camera clip: the floor of the pipeline.
     first = next((root / f"{r['group']}-{r['family']}-{r['seed']}" for r in rows
                   if r["group"] == "2cam-240"), None)
@@ -410,6 +444,22 @@ def main() -> int:
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
     return 0
+
+
+def side_by_side(rows):
+    """``--mixed``: each kick at 240 + 240 and at the mixed rates, one line each."""
+    print("\n== the same kicks, 240 + 240 against mixed rates ==")
+    by = {}
+    for r in rows:
+        by.setdefault((r["family"], r["seed"]), {})[r["group"]] = r
+    for (fam, seed), pair in by.items():
+        cells = []
+        for group, r in pair.items():
+            err = r.get("crossing_error_m")
+            cells.append(f"{group}: {r['verdict']:9s} {'ok ' if r['correct'] else 'BAD'} "
+                         f"cross {'   -   ' if err is None else f'{err * 1000:5.1f} mm'} "
+                         f"lat {r.get('latency_frames', '-')!s:>3} rejects {r['ray_rejects']}")
+        print(f"{fam:8s} {seed:5d}  " + " | ".join(cells))
 
 
 def report(rows):

@@ -162,6 +162,37 @@ def test_render_a_given_track_and_bad_flags(tmp_path, capsys):
         assert code == 2 and message in err, err
 
 
+def test_render_cameras_at_their_own_rates_and_starts(tmp_path, capsys):
+    # One rate and start per camera: the calibration says them, and each video has the
+    # frames its camera takes in the clip (t0 + i / fps before its end).
+    out = tmp_path / "clip"
+    code, stdout, err = run(capsys, "render", "--scene", "shot", "--cameras", "2", "--fps",
+                            "60,25", "--t0", "0,0.07", "--size", "96x54", "--out", str(out),
+                            "--json")
+    assert code == 0, err
+    truth = json.loads(stdout)
+    from vision import load_calibration
+
+    cams = load_calibration(out / "calib.json").cameras
+    assert [(c.fps, c.t0_s) for c in cams] == [(60.0, 0.0), (25.0, 0.07)]
+    import av
+
+    for c in cams:
+        with av.open(str(out / f"{c.name}.mp4")) as f:
+            count = sum(1 for _ in f.decode(video=0))
+        assert count == int(np.floor((truth["duration_s"] - c.t0_s) * c.fps + 1e-9))
+    for argv, message in [
+        (["--fps", "240,120,60"], "--fps gives 3 values for 2 camera(s)"),
+        (["--fps", "240,5"], "--fps 5 is outside the valid range [10, 1000] frames/s"),
+        (["--t0", "0,1.5"], "--t0 1.5 is outside the valid range [0, 1] s"),
+        (["--t0", "0,0.9"], "leaves camera cam1 no frames"),
+        (["--fps", "240,x"], "expected a number or numbers separated by commas"),
+    ]:
+        code, _, err = run(capsys, "render", "--scene", "shot", "--cameras", "2", "--size",
+                           "96x54", "--out", str(tmp_path / "bad"), *argv)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+
+
 def test_judge_delivers_the_goal_to_the_wristband(tmp_path, capsys, vision_goal_clip):
     _, clip = vision_goal_clip
     sim = subprocess.Popen([sys.executable, "-m", "device._cli", "band", "sim",

@@ -14,6 +14,7 @@ from vision import BallPath, load_calibration, make_scene, render_scene
 
 FPS = 120.0
 SIZE = (480, 270)
+MIXED_T0_S = 1.5 / FPS
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +33,12 @@ def clips(tmp_path_factory, vision_goal_clip):
                    scene.path.velocity_mps, scene.path.spin_radps, scene.path.segment)
     render_scene(replace(scene, path=far, duration_s=0.25), root / "empty", supersample=1)
     out["empty"] = root / "empty"
+    # The goal clip's kick, look and cameras (the same random draws), camera 1 at half the
+    # rate and started 12.5 ms late: its frames fall midway between camera 0's.
+    mixed = make_scene("shot", seed=11, speed_mps=22.0, target_xz=(1.2, 0.9), cams=2,
+                       fps=(FPS, FPS / 2), t0_s=(0.0, MIXED_T0_S), image_size=SIZE)
+    render_scene(mixed, root / "mixed", supersample=1)
+    out["mixed"] = root / "mixed"
     return out
 
 
@@ -213,6 +220,70 @@ def test_cameras_out_of_sync(clips, capsys, tmp_path):
     assert not any(json.loads(x)["event"] == "goal" for x in out.splitlines())
 
 
+def _goal(capsys, clip, calibration=None):
+    calib = clip / "calib.json" if calibration is None else calibration
+    code = main(["judge", "--calibration", str(calib), "--video", str(clip / "cam0.mp4"),
+                 "--video", str(clip / "cam1.mp4"), "--json"])
+    out, err = capsys.readouterr()
+    events = lines(out)
+    return code, err, [e for e in events if e["event"] in ("goal", "no_goal", "uncertain")], \
+        events[-1]
+
+
+def test_cameras_at_different_rates_and_starts(clips, capsys):
+    # 120 and 60 frames/s, the slower started 1.5 frames late, against the same kick with
+    # both at 120 from the same start: the same verdict, the crossing located as well (within
+    # the resolution's bound of the goal clip's test), at the fastest camera's latency.
+    truth = json.loads((clips["mixed"] / "truth.json").read_text())
+    cal = load_calibration(clips["mixed"] / "calib.json")
+    assert [c.fps for c in cal.cameras] == [FPS, FPS / 2]
+    assert [c.t0_s for c in cal.cameras] == [0.0, MIXED_T0_S]
+    code, err, decisions, summary = _goal(capsys, clips["mixed"])
+    assert code == 0, err
+    assert [d["event"] for d in decisions] == ["goal"]
+    frames = [int(np.floor((truth["duration_s"] - c.t0_s) * c.fps + 1e-9)) for c in cal.cameras]
+    assert summary["frames"] == sum(frames) and summary["goal"] is True
+    code, err, same_rate, _ = _goal(capsys, clips["goal"])
+    assert code == 0 and [d["event"] for d in same_rate] == ["goal"]
+    c = truth["crossing"]
+    for goal in (decisions[0], same_rate[0]):
+        assert abs(goal["t"] - c["t"]) < 1.0 / FPS
+        assert np.hypot(goal["x"] - c["x"], goal["z"] - c["z"]) < 0.08
+        assert 0 <= goal["latency_s"] <= 3.0 / FPS
+    # Every observation of the ball keeps its own camera's frame time: camera 1's are on its
+    # own grid (t0 + i / fps), never moved to camera 0's.
+    from vision import FileSource, Judge
+    from vision._video import synchronised
+
+    sources = [FileSource(clips["mixed"] / f"{k.name}.mp4", k, i)
+               for i, k in enumerate(cal.cameras)]
+    judge = Judge(cal)
+    for group in synchronised(sources):
+        judge.feed(group)
+    judge.finish()
+    for s in sources:
+        s.close()
+    seen = [(k, t) for tr in judge.tracker.history for o in tr.observations
+            for k, t in o.frame_times.items()]
+    assert {k for k, _ in seen} == {0, 1}
+    for k, t in seen:
+        i = (t - cal.cameras[k].t0_s) * cal.cameras[k].fps
+        assert abs(i - round(i)) < 1e-6
+
+
+def test_wrong_start_of_a_slower_camera_is_out_of_sync(clips, capsys, tmp_path):
+    # The mixed clip with camera 1's t0 wrong by 4 frames of camera 0: its rays, taken at the
+    # times it claims, miss camera 0's.
+    calib = json.loads((clips["mixed"] / "calib.json").read_text())
+    calib["cameras"][1]["t0"] = MIXED_T0_S + 4.0 / FPS
+    bad = tmp_path / "calib.json"
+    bad.write_text(json.dumps(calib))
+    code, err, decisions, _ = _goal(capsys, clips["mixed"], bad)
+    assert code in (4, 5)
+    assert "out of sync" in one_error(err) or "no moving ball" in one_error(err)
+    assert not any(d["event"] == "goal" for d in decisions)
+
+
 def test_realtime_rehearsal_reports_wall_latency(clips, capsys):
     # Paced at the cameras' rate: the run lasts at least the clip, and the goal's wall-clock
     # latency from the first frame after the crossing (a live session's figure: measured in
@@ -258,7 +329,9 @@ def test_bounded_memory_restarts_long_tracks(clips, monkeypatch):
     for s in sources:
         s.close()
     assert len(judge.tracker.history) >= 2
-    assert all(len(t.observations) <= 41 for t in judge.tracker.history)
+    # (The bound is checked before each instant, at which a track gains one observation, or
+    # two at a contact: the point that broke its segment and the one that confirmed it.)
+    assert all(len(t.observations) <= 42 for t in judge.tracker.history)
     assert [d.verdict.value for d in decisions] == ["goal"]
 
 

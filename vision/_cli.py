@@ -53,6 +53,25 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _numbers(text: str) -> tuple[float, ...]:
+    # One number, or one per camera: "240" or "240,120".
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or numbers separated by commas, "
+                                         f"got {quote(text)}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {quote(text)}")
+    return values
+
+
+def _per_camera(flag: str, values: tuple[float, ...], cameras: int) -> tuple[float, ...]:
+    if len(values) not in (1, cameras):
+        raise CliError(f"{flag} gives {len(values)} values for {cameras} camera(s): give one "
+                       f"for every camera or one per camera")
+    return values * cameras if len(values) == 1 else values
+
+
 # The families of vision._scenes.SCENE_FAMILIES (listed here so that `kickopt --help` imports
 # no physics; a test checks the two agree).
 SCENES = ("bar", "cleared", "lob", "post", "shot", "stopped", "wide")
@@ -78,7 +97,12 @@ def _register_render(sub) -> None:
                    help="camera poses: 'line' (camera 0 along the goal line beside the goal, "
                         "camera 1 oblique from the front) or 'corners' (cameras 0 and 1 in "
                         "front on either side, above the bar, looking across the mouth)")
-    p.add_argument("--fps", type=finite, default=240.0, help="frame rate, 10-1000 frames/s")
+    p.add_argument("--fps", type=_numbers, default=(240.0,), metavar="FPS[,FPS...]",
+                   help="frame rate, 10-1000 frames/s: one for every camera, or one per camera "
+                        "(e.g. 240,120)")
+    p.add_argument("--t0", type=_numbers, default=(0.0,), metavar="S[,S...]",
+                   help="time of each camera's first frame in the clip, 0-1 s: one for every "
+                        "camera, or one per camera (cameras started at different times)")
     p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH",
                    help="image size, 64x48 to 3840x2160")
     p.add_argument("--seed", type=seed, default=0,
@@ -102,7 +126,15 @@ def _run_render(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise CliError(f"--out {quote(args.out)} exists and is not a directory")
     check_range("--cameras", args.cameras, 1, 4)
-    check_range("--fps", args.fps, 10.0, 1000.0, unit="frames/s")
+    rates = _per_camera("--fps", args.fps, args.cameras)
+    for fps in rates:
+        check_range("--fps", fps, 10.0, 1000.0, unit="frames/s")
+    starts = _per_camera("--t0", args.t0, args.cameras)
+    for t0 in starts:
+        check_range("--t0", t0, 0.0, 1.0, unit="s")
+    if args.track is not None and (args.fps != (240.0,) or args.t0 != (0.0,)):
+        raise CliError("--fps and --t0 do not apply with --track (the cameras' rates and "
+                       "starts are the calibration's)")
     w, h = args.size
     if not (64 <= w <= 3840 and 48 <= h <= 2160):
         raise CliError(f"--size {w}x{h} is outside 64x48 to 3840x2160")
@@ -125,8 +157,11 @@ def _run_render(args: argparse.Namespace) -> int:
     if args.track is not None:
         scene = _scene_from_track(args)
     else:
-        kwargs = {"preset": args.preset, "cams": args.cameras, "fps": args.fps,
+        kwargs = {"preset": args.preset, "cams": args.cameras,
+                  "fps": rates[0] if len(set(rates)) == 1 else rates,
                   "image_size": (w, h), "rig": args.rig}
+        if any(starts):
+            kwargs["t0_s"] = starts
         if args.speed is not None:
             kwargs["speed_mps"] = args.speed
         if args.margin is not None:
@@ -137,6 +172,10 @@ def _run_render(args: argparse.Namespace) -> int:
             scene = make_scene(args.scene, seed=args.seed, decoys=args.decoys, **kwargs)
         except ValueError as exc:
             raise CliError(str(exc)) from None
+    for cam in scene.cameras:
+        if scene.frame_count(cam) < 2:
+            raise CliError(f"--t0 {cam.t0_s:g} s leaves camera {cam.name} no frames of the "
+                           f"{scene.duration_s:.2f} s clip")
     total = sum(scene.frame_count(c) for c in scene.cameras)
     progress = _progress(f"rendering {total} frames") if sys.stderr.isatty() else None
     truth = render_scene(scene, out, codec=args.codec,
@@ -178,7 +217,8 @@ def _scene_from_track(args):
 
     goal = GoalFrame.from_calibration(calib)
     duration = path.end_s - max(path.start_s, 0.0)
-    look = random_look(np.random.default_rng(args.seed), calib.cameras[0].fps)
+    # (The exposure within the fastest camera's frame time.)
+    look = random_look(np.random.default_rng(args.seed), max(c.fps for c in calib.cameras))
     return Scene("track", calib.goal.preset, goal, path, calib.cameras, duration, look,
                  description=f"the track {args.track}")
 
@@ -338,15 +378,11 @@ def _run_judge(args: argparse.Namespace) -> int:
         calib = load_calibration(args.calibration)
     except CalibrationError as exc:
         raise CliError(str(exc)) from None
-    from ._video import CameraSource, FileSource, VideoError, check_frame_rates
+    from ._video import CameraSource, FileSource, VideoError
 
     names = calib.names
     given = _pairs(args.video or args.camera, names, "--video" if args.video else "--camera")
     missing = [n for n in names if n not in given]
-    try:
-        check_frame_rates(calib.cameras)
-    except VideoError as exc:
-        raise CliError(f"calibration {args.calibration}: {exc}") from None
     used = [calib.camera(n) for n in names if n in given]
     if missing:
         print(f"kickopt judge: note: no video for camera(s) {', '.join(missing)}; judging "
@@ -355,6 +391,9 @@ def _run_judge(args: argparse.Namespace) -> int:
 
     calib = Calibration(tuple(used), calib.goal, calib.ball_radius_m)
     sources = []
+    # A rehearsal's clock starts at the earliest camera's first frame (a camera that started
+    # later delivers its frames later).
+    epoch_s = min(c.t0_s for c in calib.cameras)
     try:
         for k, cam in enumerate(calib.cameras):
             value = given[cam.name]
@@ -365,7 +404,8 @@ def _run_judge(args: argparse.Namespace) -> int:
                     raise CliError(f"--camera {quote(value)}: expected a device index") from None
                 sources.append(CameraSource(device, cam, k))
             else:
-                sources.append(FileSource(value, cam, k, realtime=args.realtime))
+                sources.append(FileSource(value, cam, k, realtime=args.realtime,
+                                          epoch_s=epoch_s))
                 if sources[-1].rate_note:
                     print(f"kickopt judge: note: {sources[-1].rate_note}", file=sys.stderr)
     except VideoError as exc:
@@ -520,7 +560,7 @@ def _judge_loop(args, calib, sources) -> int:
     import numpy as np
 
     from ._judge import Judge
-    from ._video import synchronised
+    from ._video import instant_rate, synchronised
 
     output = _Output(args, calib)
     judge = Judge(calib)
@@ -534,7 +574,8 @@ def _judge_loop(args, calib, sources) -> int:
     judge.fitter.wait_ready = warm.join
     start = time.perf_counter()
     deadline = None if args.duration is None else time.monotonic() + args.duration
-    arrivals: dict[int, float] = {}
+    # When each instant's first frame arrived, by its frame time (for live latency).
+    arrivals: dict[float, float] = {}
     instants = 0
     error = None
     reported_drops = [0] * len(sources)
@@ -544,7 +585,7 @@ def _judge_loop(args, calib, sources) -> int:
         for d in decisions:
             record = d.to_json()
             if live and math.isfinite(d.t_s):
-                after = [i for i in arrivals if calib.cameras[0].frame_time_s(i) >= d.t_s]
+                after = [t for t in arrivals if t >= d.t_s]
                 if after:
                     record["wall_latency_s"] = round(now - arrivals[min(after)], 4)
             output.decision(record)
@@ -552,9 +593,10 @@ def _judge_loop(args, calib, sources) -> int:
     try:
         for group in synchronised(sources):
             instants += 1
-            first = next(f for f in group if f is not None)
-            arrivals[first.index] = first.arrived_s
-            if len(arrivals) > 4 * calib.cameras[0].fps:
+            first = min((f for f in group if f is not None), key=lambda f: f.t_s)
+            arrivals[first.t_s] = first.arrived_s
+            # (Bounded: about 4 s of instants, which come at most at the fastest camera's rate.)
+            if len(arrivals) > 4 * instant_rate(calib.cameras):
                 for key in sorted(arrivals)[: len(arrivals) // 2]:
                     del arrivals[key]
             emit(judge.feed(group))
@@ -575,11 +617,17 @@ def _judge_loop(args, calib, sources) -> int:
         if s.error:
             error = s.error
             output.warning(s.error)
-    ends = [s.delivered if hasattr(s, "delivered") else None for s in sources]
-    if all(e is not None for e in ends) and len(set(ends)) > 1 and error is None:
+    # Where each file's frames end (cameras at different rates have different counts): one
+    # that ends more than a frame of the slowest camera before the others is reported.
+    ends = [float(s.camera.frame_time_s(s.delivered)) if hasattr(s, "delivered") else None
+            for s in sources]
+    slowest_s = max(1.0 / s.camera.fps for s in sources)
+    if (all(e is not None for e in ends) and max(ends) - min(ends) > slowest_s + 1e-9
+            and error is None):
         short = min(range(len(sources)), key=lambda k: ends[k])
-        output.warning(f"{sources[short].name} has {ends[short]} frames, the others up to "
-                       f"{max(ends)}: the cameras' streams do not cover the same time")
+        output.warning(f"{sources[short].name} ends at {ends[short]:.3f} s "
+                       f"({sources[short].delivered} frames), the others up to "
+                       f"{max(ends):.3f} s: the cameras' streams do not cover the same time")
     sync = judge.consistency()
     if sync is not None and error is None:
         error = sync

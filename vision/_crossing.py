@@ -142,15 +142,21 @@ class SegmentFitter:
     def __init__(self, cameras: tuple[Camera, ...], goal: GoalFrame, preset: str):
         self.cameras = cameras
         self.goal = goal
-        fps = cameras[0].fps
+        # Cameras may run at different rates: the fastest sets the integration step and the
+        # instants (`synchronised`), the slowest how long a window holds enough of its frames.
+        fps = max(c.fps for c in cameras)
+        slowest = min(c.fps for c in cameras)
         self.fps = fps
+        self.slowest_fps = slowest
         # The window of observations fitted: 0.3 s at high rates, at least 12 frames.
-        self.window_s = max(0.3, 12.0 / fps)
+        self.window_s = max(0.3, 12.0 / slowest)
         self.step_s = min(1.0 / fps, 1.0 / 120.0)
-        self.extra_s = max(0.1, 2.0 / fps)
+        self.extra_s = max(0.1, 2.0 / slowest)
         num_steps = int(math.ceil((self.window_s + self.extra_s) / self.step_s))
         self.air = TrackFitter(rolling=False, step_s=self.step_s, num_steps=num_steps)
         self.ground = TrackFitter(rolling=True, step_s=self.step_s, num_steps=num_steps)
+        # (A bound for every camera at the fastest rate: a rig of mixed rates pads to the
+        # shapes of the same rig at one rate, so one compile of the fits serves both.)
         self.max_obs = len(cameras) * int(math.ceil(self.window_s * fps + 2))
         self.aero = Aero(radius_m=goal.ball_radius_m, mass_kg=get_preset(preset).ball.mass_kg)
         self.stack = CameraStack.from_cameras(cameras)
@@ -264,7 +270,7 @@ class SegmentFitter:
         t_first = min(o.t_s for o in window) - t_ref
         t_end = t_last - t_ref + (0.5 / self.fps if closed else 0.0)
         fit = assess(r, self.goal, track.id, segment, rolling, t_ref, t_first, t_end,
-                     t_last - t_ref, np.array(sig), reach_s=min(3.0 / self.fps, 0.09))
+                     t_last - t_ref, np.array(sig), reach_s=min(3.0 / self.slowest_fps, 0.09))
         # A lone camera's rolling fit that explains the images to the detector's noise puts
         # a ball rolling from the first on the ground (one in the air on the same rays would
         # fall, not roll along a line). After a flight the ball may as well be in the net:

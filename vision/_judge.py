@@ -44,7 +44,7 @@ from ._decision import (
 from ._detect import BallDetector
 from ._goal import GoalFrame
 from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
-from ._video import Frame
+from ._video import Frame, instant_rate
 
 # A segment is worth a physics fit when its raw points come this close to the goal box, m.
 NEAR_BOX_M = 0.6
@@ -122,15 +122,27 @@ class Judge:
         self.detectors = [BallDetector(c, self.goal) for c in self.cameras]
         self.tracker = Tracker(self.cameras, self.goal, self.detectors)
         self.fitter = SegmentFitter(self.cameras, self.goal, calibration.goal.preset)
-        fps = self.cameras[0].fps
-        self.fps = fps
-        self._spacing = max(1, int(round(fps / 60.0)))
-        self._init_needed = 4 * self._spacing + 1
+        # The instants' rate (the fastest camera's: `synchronised`), for counts of instants.
+        self.fps = instant_rate(self.cameras)
+        # Instants at which two cameras see the ball come at most at the second-fastest
+        # camera's rate: what the count of instants whose rays miss is measured against.
+        rates = sorted((c.fps for c in self.cameras), reverse=True)
+        self._pair_fps = rates[1] if len(rates) > 1 else rates[0]
+        # Each camera's background is its own: built from 5 of its frames 1/60 s apart,
+        # blended every 1/30 s of its frames (at its own rate, as it has frames at only some
+        # of the instants when it is slower than the fastest).
+        self._spacing = [max(1, int(round(c.fps / 60.0))) for c in self.cameras]
+        self._init_needed = [4 * n + 1 for n in self._spacing]
+        # (How many instants the first of those take, at most: instants buffered meanwhile.)
+        self._init_instants = max(int(math.ceil(n * self.fps / c.fps))
+                                  for n, c in zip(self._init_needed, self.cameras, strict=True))
         self._buffer: list[list[Frame | None]] = []
         self._init_frames: list[list[Frame]] = [[] for _ in self.cameras]
-        self._update_every = max(1, int(round(fps / 30.0)))
-        self._alpha = min(0.05, 1.5 / (2.0 * fps / self._update_every))
-        self._warm_instants = int(0.3 * fps)
+        self._update_every = [max(1, int(round(c.fps / 30.0))) for c in self.cameras]
+        self._alpha = [min(0.05, 1.5 / (2.0 * c.fps / n))
+                       for c, n in zip(self.cameras, self._update_every, strict=True)]
+        self._warm_frames = [int(0.3 * c.fps) for c in self.cameras]
+        self._camera_frames = [0] * len(self.cameras)
         self.instants = 0
         self.frames_seen = 0
         self.states: dict[int, _TrackState] = {}
@@ -155,10 +167,10 @@ class Judge:
                 if f is not None and not self.detectors[k].ready:
                     bucket = self._init_frames[k]
                     bucket.append(f)
-                    if len(bucket) >= self._init_needed:
-                        self.detectors[k].initialise(bucket[:: self._spacing][:5])
+                    if len(bucket) >= self._init_needed[k]:
+                        self.detectors[k].initialise(bucket[:: self._spacing[k]][:5])
                         self._init_frames[k] = []
-            if len(self._buffer) < self._init_needed and not all(
+            if len(self._buffer) < self._init_instants and not all(
                     d.ready for d, f in zip(self.detectors, frames, strict=True) if f is not None):
                 return []
             pending, self._buffer = self._buffer, []
@@ -175,7 +187,9 @@ class Judge:
             return []
         self.instants += 1
         result = self.tracker.step(usable)
-        first = next(f for f in usable if f is not None)
+        # The instant's latest frame (cameras at other rates or starts take theirs at other
+        # times): a decision at this instant is made no earlier than it was taken.
+        first = max((f for f in usable if f is not None), key=lambda f: f.t_s)
         self.last_frame, self.last_t_s = first.index, first.t_s
         out: list[Decision] = []
         ball = result.ball
@@ -208,13 +222,21 @@ class Judge:
         self.tracker.finished = [t for t in self.tracker.finished
                                  if self.states.get(t.id) is None or
                                  self.states[t.id].final is None]
-        if self.instants <= self._warm_instants:
-            # The first half second: a ball in view from the first frame leaves a ghost in
-            # the median background; a fast blend (the tracked candidates frozen) clears it.
-            if self.instants % 2 == 0:
-                self._update_backgrounds(usable, alpha=0.3, bands=4)
-        elif self.instants % self._update_every == 0:
-            self._update_backgrounds(usable)
+        alphas: list[float | None] = [None] * len(usable)
+        for k, f in enumerate(usable):
+            if f is None:
+                continue
+            self._camera_frames[k] += 1
+            n = self._camera_frames[k]
+            if n <= self._warm_frames[k]:
+                # A camera's first 0.3 s: a ball in view from the first frame leaves a ghost
+                # in the median background; a fast blend (the tracked candidates frozen)
+                # clears it.
+                alphas[k] = 0.3 if n % 2 == 0 else None
+            elif n % self._update_every[k] == 0:
+                alphas[k] = self._alpha[k]
+        if any(a is not None for a in alphas):
+            self._update_backgrounds(usable, alphas)
         self.decisions.extend(out)
         return out
 
@@ -225,7 +247,7 @@ class Judge:
             # A stream shorter than the background needs: use what there is.
             for k, d in enumerate(self.detectors):
                 if not d.ready and self._init_frames[k]:
-                    d.initialise(self._init_frames[k][:: self._spacing][:5])
+                    d.initialise(self._init_frames[k][:: self._spacing[k]][:5])
             pending, self._buffer = self._buffer, []
             for group in pending:
                 out.extend(self._process(group))
@@ -328,8 +350,11 @@ class Judge:
     @property
     def _cameras_disagree(self) -> bool:
         # Instants at which every camera saw a ball-sized blob and no two of their rays met
-        # (a synchronised, calibrated rig has none: benchmarks/README.md).
-        return self.tracker.ray_rejects >= max(6, int(0.03 * self.fps))
+        # (a synchronised, calibrated rig has at most 5 a clip at 240 + 240 frames/s:
+        # benchmarks/README.md). Only instants at which two cameras have frames can count:
+        # the floor is for a rig that has them at every instant, scaled by the share that do.
+        floor = 6.0 * self._pair_fps / self.fps
+        return self.tracker.ray_rejects >= max(floor, int(0.03 * self._pair_fps))
 
     def _emit_goal(self, track: Track, state: _TrackState, fit: SegmentFit,
                    frame: Frame) -> list[Decision]:
@@ -394,7 +419,7 @@ class Judge:
         # the line is a goal while the ball still lies there).
         if state.goal is not None or not track.confirmed or self._cameras_disagree:
             return []
-        if self.instants - state.last_fit_instant < max(4, int(self.fps / 8)):
+        if self.instants - state.last_fit_instant < max(4, int(self.fps / 8)):  # 1/8 s
             return []
         seg = track.segments[-1]
         if len(seg) < 6:
@@ -569,11 +594,12 @@ class Judge:
 
     # ------------------------------------------------------------------------ background
 
-    def _update_backgrounds(self, frames: list[Frame | None], alpha: float | None = None,
+    def _update_backgrounds(self, frames: list[Frame | None], alphas: list[float | None],
                             bands: int = 4) -> None:
+        # ``alphas``: each camera's blend weight (None: its background is not updated now).
         ball = self.tracker.ball
         for k, frame in enumerate(frames):
-            if frame is None:
+            if frame is None or alphas[k] is None:
                 continue
             freeze = []
             tracks = ([ball] if ball is not None else []) + self.tracker.tentative
@@ -582,8 +608,7 @@ class Judge:
                     blob = obs.blobs.get(k)
                     if blob is not None:
                         freeze.append((blob.u, blob.v, 1.5 * blob.radius_px + blob.length_px))
-            self.detectors[k].update_background(frame, freeze,
-                                                self._alpha if alpha is None else alpha, bands)
+            self.detectors[k].update_background(frame, freeze, alphas[k], bands)
 
     # --------------------------------------------------------------------------- output
 

@@ -63,13 +63,23 @@ def _ray(camera: Camera, blob: Blob):
     return camera.centre_m, d
 
 
-def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | None:
+def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float,
+                      shifts_m: dict[int, np.ndarray] | None = None,
+                      shift_sigma_m: dict[int, float] | None = None) -> Point3 | None:
     """Triangulate one blob per camera (two cameras or more).
+
+    Cameras at different frame rates, or started at different times, see the ball at
+    different times: a camera's ray through the ball at its own frame time, moved by how far
+    the ball goes from then to ``t_s`` (``shifts_m``), passes through the ball at ``t_s``.
 
     Arguments:
         cameras: all calibrated cameras.
         blobs: camera index -> its blob.
         t_s: the instant, s.
+        shifts_m: camera index -> the ball's motion from that camera's frame time to
+            ``t_s`` (m; none: the frames are taken at ``t_s``).
+        shift_sigma_m: camera index -> that motion's standard error, m (added to the ray's
+            lateral error).
 
     Returns:
         The :class:`Point3`, or None when the rays are (nearly) parallel.
@@ -78,6 +88,8 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | N
         return None
     keys = list(blobs)
     origins = np.array([cameras[k].centre_m for k in keys])
+    if shifts_m:
+        origins = origins + np.array([shifts_m.get(k, np.zeros(3)) for k in keys])
     dirs = np.array([_ray(cameras[k], blobs[k])[1] for k in keys])
     projs = np.eye(3)[None] - dirs[:, :, None] * dirs[:, None, :]
     # First unweighted for the depths, then weighted by each ray's lateral error.
@@ -91,6 +103,8 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float) -> Point3 | N
     point = solve(a, b)
     depth = np.maximum(np.einsum("ni,ni->n", point - origins, dirs), 0.1)
     sigma = np.array([blobs[k].sigma_px / cameras[k].focal_px for k in keys]) * depth
+    if shift_sigma_m:
+        sigma = np.hypot(sigma, [shift_sigma_m.get(k, 0.0) for k in keys])
     w = 1.0 / np.maximum(sigma, 1e-5) ** 2
     a = np.einsum("n,nij->ij", w, projs)
     b = np.einsum("n,nij,nj->i", w, projs, origins)

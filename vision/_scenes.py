@@ -213,11 +213,29 @@ def _frame_view(position, target, points, image_size, fill: float):
 RIGS = ("line", "corners")
 
 
-def camera_rig(goal: GoalFrame, count: int, fps: float, image_size=(1280, 720),
+def per_camera(value, count: int, what: str) -> tuple[float, ...]:
+    """One number for every camera, or one per camera, as a tuple of ``count``.
+
+    Raises:
+        ValueError: a sequence of another length.
+    """
+    values = (value,) if np.ndim(value) == 0 else tuple(value)
+    if len(values) == 1:
+        values = values * count
+    if len(values) != count:
+        raise ValueError(f"{len(values)} {what} for {count} camera(s): give one for all, or one "
+                         "per camera")
+    return tuple(float(v) for v in values)
+
+
+def camera_rig(goal: GoalFrame, count: int, fps, image_size=(1280, 720),
                rng: np.random.Generator | None = None, jitter: float = 1.0,
-               approach_m: float = 3.5, t0_s: float = 0.0,
+               approach_m: float = 3.5, t0_s=0.0,
                rig: str = "line") -> tuple[Camera, ...]:
     """Cameras around a goal, framed on the mouth and ``approach_m`` in front of it.
+
+    ``fps`` and ``t0_s`` are one number for every camera or one per camera (a rig of cameras
+    at different rates, or started at different times).
 
     ``rig="line"`` (the default): camera 0 looks along the goal line from beside it (the
     view that sees a ball's depth past the line directly, but whose near post lies in the
@@ -243,6 +261,8 @@ def camera_rig(goal: GoalFrame, count: int, fps: float, image_size=(1280, 720),
     """
     if rig not in RIGS:
         raise ValueError(f"unknown rig {rig!r}: valid rigs are {', '.join(RIGS)}")
+    rates = per_camera(fps, count, "frame rates")
+    starts = per_camera(t0_s, count, "start times")
     rng = np.random.default_rng(0) if rng is None else rng
     s = goal.width_m / 7.32 * 0.6 + 0.4  # futsal rigs stand closer
     half = goal.width_m / 2.0
@@ -272,7 +292,7 @@ def camera_rig(goal: GoalFrame, count: int, fps: float, image_size=(1280, 720),
                                     rng.uniform(0.8, 0.92))
         dist = np.array([rng.uniform(-0.08, 0.02) * jitter, rng.uniform(-0.02, 0.05) * jitter,
                          0.0, 0.0, 0.0])
-        cams.append(Camera(f"cam{k}", image_size, K, dist, rvec, tvec, float(fps), t0_s))
+        cams.append(Camera(f"cam{k}", image_size, K, dist, rvec, tvec, rates[k], starts[k]))
     return tuple(cams)
 
 
@@ -419,7 +439,7 @@ def _entering_view(path: BallPath, y_enter_m: float) -> float:
 def _scene_from_state(name, preset, y0, *, rng, cams, fps, image_size, scripted=(),
                       lead_in_s=0.12, after_s=0.35, y_enter_m=-3.0, duration_s=None,
                       decoys=(), occluders=(), description="", look=None, max_path_s=4.0,
-                      rig="line"):
+                      rig="line", t0_s=0.0):
     goal = GoalFrame.from_preset(preset)
     full = build_path(preset, goal, y0, duration_s=max_path_s, scripted=scripted)
     t_in = _entering_view(full, y_enter_m) - lead_in_s
@@ -433,9 +453,10 @@ def _scene_from_state(name, preset, y0, *, rng, cams, fps, image_size, scripted=
         if truth.crossing_t_s is not None:
             decisive = min(decisive, truth.crossing_t_s)
         duration_s = float(min(max(decisive + after_s, 0.5), shifted.end_s))
-    look = random_look(rng, fps) if look is None else look
-    cameras = (camera_rig(goal, cams, fps, image_size, rng, rig=rig) if isinstance(cams, int)
-               else cams)
+    # (The exposure is drawn within the fastest camera's frame time: one look for all.)
+    look = random_look(rng, float(np.max(fps))) if look is None else look
+    cameras = (camera_rig(goal, cams, fps, image_size, rng, t0_s=t0_s, rig=rig)
+               if isinstance(cams, int) else cams)
     return Scene(name, preset, goal, shifted, tuple(cameras), float(duration_s), look,
                  tuple(decoys), tuple(occluders), description)
 

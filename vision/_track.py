@@ -31,7 +31,7 @@ from ._detect import BallDetector, Blob
 from ._goal import GoalFrame
 from ._linalg import inv, solve
 from ._reconstruct import Point3, point_from_size, point_with_prior, triangulate_blobs
-from ._video import Frame
+from ._video import Frame, instant_rate
 
 # The fastest kick (35 m/s) with room to spare, m/s.
 MAX_SPEED_MPS = 45.0
@@ -398,7 +398,12 @@ class Tracker:
         self.cameras = cameras
         self.goal = goal
         self.detectors = detectors
-        self.fps = cameras[0].fps
+        # The instants' rate (the fastest camera's: `synchronised`); the counts of instants
+        # below are times at this rate.
+        self.fps = instant_rate(cameras)
+        # Searches pair the cameras' frames of one instant: one a slower camera has a frame in
+        # is waited for, up to that camera's frame interval (`_due`).
+        self._slowest_period_s = 1.0 / min(c.fps for c in cameras)
         self.ball: Track | None = None
         self.finished: list[Track] = []
         self.tentative: list[Track] = []
@@ -414,7 +419,11 @@ class Tracker:
         self.precise = True
         # A track is lost after this many instants without the ball.
         self.max_misses = max(4, int(round(0.25 * self.fps)))
-        self.search_every = max(1, int(round(self.fps / 60.0)))
+        # Whole frames are searched about 60 times a second (every instant at lower rates),
+        # every fourth of those while a ball is followed; the times they were last done, s.
+        self.search_period_s = max(1, int(round(self.fps / 60.0))) / self.fps
+        self._searched_s = -math.inf
+        self._reacquired_s = -math.inf
 
     # -------------------------------------------------------------------------- helpers
 
@@ -426,9 +435,12 @@ class Tracker:
         d = float(depth_m(cam, p)[0])
         return cam.focal_px * self.goal.ball_radius_m / max(d, 0.1)
 
-    def _point(self, blobs: dict[int, Blob], t: float, prior=None) -> Point3 | None:
+    def _point(self, blobs: dict[int, Blob], t: float, prior=None, shifts=None,
+               shift_sigma=None) -> Point3 | None:
+        # ``shifts``, ``shift_sigma``: see :func:`triangulate_blobs` (a camera whose frame is
+        # not taken at ``t``).
         if len(blobs) >= 2:
-            point = triangulate_blobs(self.cameras, blobs, t)
+            point = triangulate_blobs(self.cameras, blobs, t, shifts, shift_sigma)
             if point is None:
                 return None
             # Drop a camera whose ray disagrees with the others (a wrong blob in it).
@@ -436,13 +448,18 @@ class Tracker:
                 worst = max(blobs, key=lambda k: _ray_distance(self.cameras[k], blobs[k],
                                                                  point.position_m))
                 rest = {k: b for k, b in blobs.items() if k != worst}
-                return self._point(rest, t, prior)
+                return self._point(rest, t, prior, shifts, shift_sigma)
             return point
         if len(blobs) == 1:
             (k, blob), = blobs.items()
             if prior is not None:
-                return point_with_prior(self.cameras[k], k, blob, prior[0], prior[1], t,
-                                        self.goal.ball_radius_m)
+                # The ray at its own frame time meets the prior moved back to then; the point
+                # is moved on to ``t``.
+                shift = np.zeros(3) if not shifts or k not in shifts else shifts[k]
+                point = point_with_prior(self.cameras[k], k, blob, prior[0] - shift, prior[1],
+                                         t, self.goal.ball_radius_m)
+                point.position_m = point.position_m + shift
+                return point
             return point_from_size(self.cameras[k], k, blob, self.goal.ball_radius_m, t)
         return None
 
@@ -465,11 +482,22 @@ class Tracker:
             self._restart(result)
         if self.ball is not None:
             self._follow(frames, t, frame_no, result)
-        searching = self.ball is None or self._instant % (4 * self.search_every) == 0
-        if searching and self._instant % self.search_every == 0:
+        period = self.search_period_s * (1 if self.ball is None else 4)
+        if self._due(frames, t, self._searched_s + period):
+            self._searched_s = t
             self._search(frames, t, frame_no, result)
         result.ball = self.ball
         return result
+
+    def _due(self, frames, t: float, due_s: float) -> bool:
+        # Whether a search due at ``due_s`` is done at this instant: the first instant from
+        # then on at which every camera has a frame (its candidates pair across cameras), or
+        # any instant once a frame interval of the slowest camera has passed (a camera that
+        # has not started or has ended has none).
+        slack = 0.5 / self.fps  # (the instants' times are not exact multiples)
+        if t < due_s - slack:
+            return False
+        return all(f is not None for f in frames) or t >= due_s + self._slowest_period_s - slack
 
     def _follow(self, frames, t, frame_no, result: StepResult) -> None:
         track = self.ball
@@ -480,11 +508,20 @@ class Tracker:
         spread = math.sqrt(max(np.trace(cov_pred), 0.0))
         # Near the goal every measurement is refined; far from it a coarse one follows the ball.
         near = self.precise and float(self.goal.box_depth_m(p_pred)) > -NEAR_GOAL_M
+        # A camera whose frame is not taken at the instant (another rate or start) saw the
+        # ball where it was at its own frame time: its ray, moved by the ball's predicted
+        # motion from then to the instant (and that motion's error), is used at the instant.
+        shifts: dict[int, np.ndarray] = {}
+        shift_sigma: dict[int, float] = {}
+        sigma_v = math.sqrt(max(float(np.trace(kin.covariance[3:6, 3:6])), 0.0))
         for k, frame in enumerate(frames):
             if frame is None:
                 continue
             cam = self.cameras[k]
             p_k = p_pred if abs(frame.t_s - t) < 1e-9 else kin.predict(frame.t_s)[0]
+            if abs(frame.t_s - t) >= 1e-9:
+                shifts[k] = p_pred - p_k
+                shift_sigma[k] = sigma_v * abs(t - frame.t_s)
             depth = float(p_k @ cam.R[2] + cam.tvec[2])
             if depth <= 0.2:
                 continue
@@ -502,7 +539,6 @@ class Tracker:
             # longer): the edge fit's streak keeps within it, loosened by the velocity's
             # uncertainty (else a shadow or a foot beside the ball stretches it, the centre
             # moved along). None after a miss (a contact may have changed the motion).
-            sigma_v = math.sqrt(max(float(np.trace(kin.covariance[3:6, 3:6])), 0.0))
             longest = None if track.misses else \
                 (speed + 3.0 * sigma_v) / cam.fps * cam.focal_px / depth
             blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad, precise=near,
@@ -516,16 +552,19 @@ class Tracker:
                 continue
             blobs[k] = blob
             times[k] = frame.t_s
-        if len(blobs) == 1 and len(self.cameras) > 1 and self._instant % self.search_every == 0:
+        if (len(blobs) == 1 and len(self.cameras) > 1
+                and t >= self._reacquired_s + self.search_period_s - 0.5 / self.fps
+                and sum(f is not None for f in frames) > 1):
             # One camera sees the ball where the track says: the others may see it elsewhere
             # (the track's depth from one camera can be wrong). Their candidates whose rays
             # meet this one's give the point; a track that was off starts a new segment.
-            found = self._reacquire(frames, blobs, t)
+            self._reacquired_s = t
+            found = self._reacquire(frames, blobs, t, shifts, shift_sigma)
             if found is not None:
                 blobs, times = found
         pair = None
         if len(blobs) == 2:
-            pair = triangulate_blobs(self.cameras, blobs, t)
+            pair = triangulate_blobs(self.cameras, blobs, t, shifts, shift_sigma)
             if pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m):
                 # The two cameras' rays miss each other: out of sync, or one blob is not the
                 # ball. Counted; the blob nearer the prediction is kept.
@@ -537,7 +576,8 @@ class Tracker:
         else:
             # The prediction stands in for a lone camera's depth, loosely (a contact may have
             # changed the motion since).
-            point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)))
+            point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)), shifts,
+                                shift_sigma)
         if point is None or not self._plausible(point):
             self._miss(track, result)
             return
@@ -589,7 +629,8 @@ class Tracker:
         u, v = _median(np.array([c[0] for c in seen])), _median(np.array([c[1] for c in seen]))
         return abs(blob.colour[0] - u) + abs(blob.colour[1] - v) < COLOUR_TOLERANCE
 
-    def _reacquire(self, frames, blobs: dict[int, Blob], t: float):
+    def _reacquire(self, frames, blobs: dict[int, Blob], t: float, shifts=None,
+                   shift_sigma=None):
         (k, blob), = blobs.items()
         times = {k: frames[k].t_s}
         best = None
@@ -598,7 +639,7 @@ class Tracker:
                 continue
             for other in self.detectors[j].search(frame):
                 pair = {k: blob, j: other}
-                point = triangulate_blobs(self.cameras, pair, t)
+                point = triangulate_blobs(self.cameras, pair, t, shifts, shift_sigma)
                 if point is None or not self._plausible(point) or not self._size_ok(pair, point):
                     continue
                 if point.ray_gap_m > max(0.03, 4.0 * point.ray_sigma_m):
@@ -773,7 +814,8 @@ class Tracker:
             track.append(Observation(t, frame_no, blobs, times, point))
             self.tentative.append(track)
         keep = []
-        patience = max(3, int(round(0.05 * self.fps / self.search_every)))
+        # (Counts of searches: 50 ms without the candidate, 30 ms of its observations.)
+        patience = max(3, int(round(0.05 / self.search_period_s)))
         for track in self.tentative:
             if track.misses > patience:
                 continue
@@ -807,12 +849,17 @@ class Tracker:
             return out
         seen = []
         rejected_by_rays = False
+        # A frame not taken at the instant (cameras at other rates or starts) saw the ball
+        # where it was then: with no track to say how it moved, as far as the fastest ball
+        # goes (a quarter of that a standard error: the rays' 4-sigma gate below lets them
+        # miss by it; nothing for frames taken at t).
+        spread = {k: 0.25 * MAX_SPEED_MPS * abs(frames[k].t_s - t) for k in cams_with}
         for i, a in enumerate(cams_with):
             for b in cams_with[i + 1:]:
                 for blob_a in per_camera[a]:
                     for blob_b in per_camera[b]:
                         blobs = {a: blob_a, b: blob_b}
-                        point = triangulate_blobs(self.cameras, blobs, t)
+                        point = triangulate_blobs(self.cameras, blobs, t, None, spread)
                         if point is None or not self._plausible(point):
                             continue
                         if not self._size_ok(blobs, point):
@@ -888,7 +935,8 @@ class Tracker:
             if again is None or not again.edge_fit:
                 return None
             out[k] = again
-        point = triangulate_blobs(self.cameras, out, t)
+        spread = {k: 0.25 * MAX_SPEED_MPS * abs(frames[k].t_s - t) for k in out}
+        point = triangulate_blobs(self.cameras, out, t, None, spread)
         if point is None or not self._plausible(point) or not self._size_ok(out, point):
             return None
         return out, point
@@ -896,7 +944,7 @@ class Tracker:
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring)."""
         obs = track.observations
-        n_min = max(5, int(round(0.03 * self.fps / self.search_every)))
+        n_min = max(5, int(round(0.03 / self.search_period_s)))
         if len(obs) < n_min:
             return False
         pts = [o.point for o in obs]

@@ -71,19 +71,23 @@ class FileSource:
         realtime: deliver frames no faster than the camera's rate (a rehearsal of a live
             session: latency is then measured as a live one would be).
         queue_frames: the most decoded frames held (bounded memory).
+        epoch_s: with ``realtime``, the frame time at which the rehearsal's clock starts
+            (default the camera's ``t0``; give every camera of a rig the earliest ``t0``, so a
+            camera that started later delivers its frames later).
 
     Raises:
         VideoError: the file is missing, not a video, or does not match the camera.
     """
 
     def __init__(self, path, camera: Camera, camera_index: int, *, realtime: bool = False,
-                 queue_frames: int = 16):
+                 queue_frames: int = 16, epoch_s: float | None = None):
         import av
 
         self.path = Path(path)
         self.camera = camera
         self.camera_index = camera_index
         self.realtime = realtime
+        self.epoch_s = camera.t0_s if epoch_s is None else epoch_s
         self.name = str(path)
         images = image_sequence(self.path)
         if images is None:
@@ -168,7 +172,7 @@ class FileSource:
                 v = _plane(vf.planes[2], (h + 1) // 2, (w + 1) // 2)
                 t = float(self.camera.frame_time_s(index))
                 if self.realtime:
-                    due = start + (t - self.camera.t0_s)
+                    due = start + (t - self.epoch_s)
                     delay = due - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
@@ -327,21 +331,53 @@ class CameraSource:
         self.capture.release()
 
 
-def synchronised(sources, *, max_skew_frames: float = 0.5) -> Iterator[list[Frame | None]]:
-    """Frames of several sources grouped by frame time (one list per instant).
+def instant_rate(cameras) -> float:
+    """The rate of the judge's instants: the fastest camera's, frames/s (see
+    :func:`synchronised`)."""
+    return max(c.fps for c in cameras)
 
-    Cameras share one frame rate; their ``t0`` may differ by less than half a frame. A source
-    that ends early leaves ``None`` in its slot from then on; iteration stops when all end.
+
+def _slot(frame: Frame, t0_s: float, rate: float) -> int:
+    # The nearest instant (floor(x + 1/2), not round(): Python rounds halves to even, which
+    # would put two frames of a camera half a frame off the grid into one instant).
+    return math.floor((frame.t_s - t0_s) * rate + 0.5)
+
+
+def synchronised(sources) -> Iterator[list[Frame | None]]:
+    """Frames of several sources grouped into instants (one list per instant, a slot per
+    source).
+
+    The fastest camera's frame times set the instants (``t0 + i / fps`` of that camera, for
+    every integer ``i``: also before it starts and after it ends); every other camera's frame
+    joins the instant nearest its own time. A camera no faster than that one has frames at
+    least an instant apart, so no two of them share an instant and none is dropped. Each frame
+    keeps its own time (:attr:`Frame.t_s`): the tracker and the fits use every camera's
+    observation at its own frame time, never the instant's. Instants no camera has a frame in
+    are skipped; a source that ends leaves ``None`` in its slot; iteration stops when all end.
     """
+    ref = max(range(len(sources)), key=lambda k: sources[k].camera.fps)
+    rate, t0 = sources[ref].camera.fps, sources[ref].camera.t0_s
     current: list[Frame | None] = [s.next() for s in sources]
-    period = 1.0 / sources[0].camera.fps
-    while any(f is not None for f in current):
-        t = min(f.t_s for f in current if f is not None)
+    last = [-math.inf] * len(sources)
+
+    def slot(k: int) -> int | None:
+        f = current[k]
+        if f is None:
+            return None
+        # (Strictly after the camera's previous frame's instant, whatever the rounding of
+        # times that fall midway between two instants.)
+        return int(max(_slot(f, t0, rate), last[k] + 1))
+
+    slots = [slot(k) for k in range(len(sources))]
+    while any(s is not None for s in slots):
+        now = min(s for s in slots if s is not None)
         group: list[Frame | None] = []
-        for k, f in enumerate(current):
-            if f is not None and f.t_s - t < max_skew_frames * period:
-                group.append(f)
+        for k in range(len(sources)):
+            if slots[k] == now:
+                group.append(current[k])
+                last[k] = now
                 current[k] = sources[k].next()
+                slots[k] = slot(k)
             else:
                 group.append(None)
         yield group
@@ -412,16 +448,3 @@ def _count_without_gap(pattern: Path, numbers: list[int]) -> int:
 def _reason(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     return text[:160]
-
-
-def check_frame_rates(cameras) -> None:
-    """Refuse cameras that do not share one frame rate (the judge steps them together)."""
-    rates = {round(c.fps, 6) for c in cameras}
-    if len(rates) > 1:
-        raise VideoError("cameras run at different frame rates "
-                         f"({', '.join(f'{c.name} {c.fps:g}' for c in cameras)} frames/s): "
-                         "the judge needs one rate for all")
-    period = 1.0 / cameras[0].fps
-    offsets = [math.remainder(c.t0_s - cameras[0].t0_s, period) for c in cameras]
-    if max(abs(o) for o in offsets) > 0.5 * period:
-        raise VideoError("camera t0 offsets exceed half a frame")
