@@ -231,9 +231,10 @@ def _goal(capsys, clip, calibration=None):
 
 
 def test_cameras_at_different_rates_and_starts(clips, capsys):
-    # 120 and 60 frames/s, the slower started 1.5 frames late, against the same kick with
-    # both at 120 from the same start: the same verdict, the crossing located as well (within
-    # the resolution's bound of the goal clip's test), at the fastest camera's latency.
+    # 120 and 60 frames/s, the slower started 1.5 frames late: the goal clip's kick, held to
+    # what `test_goal_clip` holds that clip to (both at 120 from the same start): the same
+    # verdict, the crossing within the resolution's bound and its time within a frame of
+    # the fastest camera, decided within 3 of its frames.
     truth = json.loads((clips["mixed"] / "truth.json").read_text())
     cal = load_calibration(clips["mixed"] / "calib.json")
     assert [c.fps for c in cal.cameras] == [FPS, FPS / 2]
@@ -243,13 +244,10 @@ def test_cameras_at_different_rates_and_starts(clips, capsys):
     assert [d["event"] for d in decisions] == ["goal"]
     frames = [int(np.floor((truth["duration_s"] - c.t0_s) * c.fps + 1e-9)) for c in cal.cameras]
     assert summary["frames"] == sum(frames) and summary["goal"] is True
-    code, err, same_rate, _ = _goal(capsys, clips["goal"])
-    assert code == 0 and [d["event"] for d in same_rate] == ["goal"]
-    c = truth["crossing"]
-    for goal in (decisions[0], same_rate[0]):
-        assert abs(goal["t"] - c["t"]) < 1.0 / FPS
-        assert np.hypot(goal["x"] - c["x"], goal["z"] - c["z"]) < 0.08
-        assert 0 <= goal["latency_s"] <= 3.0 / FPS
+    goal, c = decisions[0], truth["crossing"]
+    assert abs(goal["t"] - c["t"]) < 1.0 / FPS
+    assert np.hypot(goal["x"] - c["x"], goal["z"] - c["z"]) < 0.08
+    assert 0 <= goal["latency_s"] <= 3.0 / FPS
     # Every observation of the ball keeps its own camera's frame time: camera 1's are on its
     # own grid (t0 + i / fps), never moved to camera 0's.
     from vision import FileSource, Judge
