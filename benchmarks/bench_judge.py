@@ -503,7 +503,8 @@ def report(rows):
         rejects = [r.get("ray_rejects", 0) for r in rs]
         if rs[0]["cameras"] > 1:
             print(f"  instants whose rays all missed (out-of-sync test; it fires at "
-                  f"max(6, 3 % of the rate)): median {np.median(rejects):.0f}, max "
+                  f"max(6 x the share of instants two cameras have frames in, 3 % of the "
+                  f"second-fastest rate)): median {np.median(rejects):.0f}, max "
                   f"{max(rejects)} per clip")
         centre = [v for r in rs for v in r.get("centre_px", [])]
         ratio = [v for r in rs for v in r.get("radius_ratio", [])]

@@ -401,8 +401,8 @@ class Tracker:
         # The instants' rate (the fastest camera's: `synchronised`); the counts of instants
         # below are times at this rate.
         self.fps = instant_rate(cameras)
-        # Searches pair the cameras' frames of one instant: one a slower camera has a frame in
-        # is waited for, up to that camera's frame interval (`_due`).
+        # Searches pair the cameras' frames of one instant: they wait for an instant at which
+        # a slower camera has a frame too, up to that camera's frame interval (`_due`).
         self._slowest_period_s = 1.0 / min(c.fps for c in cameras)
         self.ball: Track | None = None
         self.finished: list[Track] = []
