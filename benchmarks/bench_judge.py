@@ -320,6 +320,11 @@ def score(truth: dict, decisions, fps: float) -> dict:
         c = truth["crossing"]
         row["crossing_error_m"] = math.hypot(g.x_m - c["x"], g.z_m - c["z"])
         row["crossing_dt_s"] = g.t_s - c["t"]
+        # The error per axis against the crossing's stated standard errors (x, z).
+        row["crossing_dx_m"] = float(g.x_m - c["x"])
+        row["crossing_dz_m"] = float(g.z_m - c["z"])
+        if g.extra.get("crossing_sigma_m") is not None:
+            row["crossing_sigma_m"] = list(g.extra["crossing_sigma_m"])
         after = math.ceil(c["t"] * fps - 1e-9) / fps
         row["latency_s"] = g.decided_t_s - after
         row["latency_frames"] = round((g.decided_t_s - after) * fps)

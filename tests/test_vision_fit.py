@@ -398,3 +398,91 @@ def test_contacts_after_the_goal_end_segments_of_the_written_track():
     assert len(starts) == 3 and starts[0] == 0
     assert abs(starts[1] - bounce) <= 1 and abs(starts[2] - net) <= 1
     assert written_segments(False) == [0]
+
+
+def test_crossing_along_moves_the_crossing_as_a_shifted_line_does():
+    from vision._crossing import crossing_along
+
+    # A straight path p0 + v t crossing the plane y = r; shifted by d, it crosses where the
+    # closed form puts it (t = (r - p0_y - d_y) / v_y), for a ball falling while it creeps
+    # over the line and one moving almost along it.
+    r = GOAL.ball_radius_m
+    rng = np.random.default_rng(11)
+    for v in (np.array([0.5, 3.0, -15.0]), np.array([-18.0, 3.0, 0.0])):
+        p0 = np.array([0.2, -0.3, 1.5])
+        cross = p0 + v * (r - p0[1]) / v[1]
+        along = crossing_along(v, np.array([0.0, 1.0, 0.0]))
+        for _ in range(3):
+            d = rng.normal(0.0, 0.01, 3)
+            moved = p0 + d + v * (r - p0[1] - d[1]) / v[1]
+            np.testing.assert_allclose(along @ d, moved - cross, atol=1e-12)
+        # 1 mm across the line is 5-6 mm of the crossing along the motion.
+        assert np.linalg.norm(along @ np.array([0.0, 1e-3, 0.0])) > 5e-3
+
+
+def _bar_drop():
+    # A ball come off the bar's underside: falling at 15 m/s, creeping over the line at
+    # 3 m/s (the plan's bar clips: benchmarks/README.md, Round 10).
+    y0 = np.array([0.4, -0.04, 2.2, 0.6, 3.0, -15.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=0.12)
+    truth = law10_truth(path, GOAL)
+    assert truth.goal and truth.crossing_t_s < 0.1
+    return path, truth
+
+
+def test_bias_covariance_is_what_constant_camera_offsets_do_to_the_fit():
+    from vision._fit import CENTRE_BIAS_RADII
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    stack = CameraStack.from_cameras(cams)
+    path, _ = _bar_drop()
+    times = np.arange(0.0, 0.11, 1 / FPS)
+    p0, v0 = path.state_at(times[0])
+    theta0 = initial_theta(False, p0, v0)
+    clean = _observe(path, cams, times, 0.0, np.random.default_rng(0), fitter.max_obs)
+    clean = clean._replace(sigma_px=np.where(np.asarray(clean.mask), 0.5, 1.0))
+    base = type(r := fit_segment(fitter.air, theta0, AERO, stack, clean))(
+        *(np.asarray(v) for v in r))
+    # Independent of the propagation: refit with each camera's centres moved by
+    # CENTRE_BIAS_RADII of their radius along one axis (finite differences of the whole fit).
+    cov = np.zeros((9, 9))
+    for k in range(len(cams)):
+        for a in range(2):
+            uv = np.asarray(clean.uv_px).copy()
+            mine = np.asarray(clean.camera) == k
+            uv[mine, a] += CENTRE_BIAS_RADII * np.asarray(clean.radius_px)[mine]
+            moved = fit_segment(fitter.air, base.theta, AERO, stack, clean._replace(uv_px=uv))
+            d = np.asarray(moved.theta) - base.theta
+            cov += np.outer(d, d)
+    sd_fd, sd = np.sqrt(np.diag(cov))[:6], np.sqrt(np.diag(base.bias_covariance))[:6]
+    np.testing.assert_allclose(sd, sd_fd, rtol=0.05, atol=2e-5)
+    assert sd[:3].max() > 1e-3  # millimetres of position from a fraction of a pixel
+
+
+def test_the_crossing_sigma_covers_a_camera_bias_off_the_bar():
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    path, truth = _bar_drop()
+    times = np.arange(0.0, 0.11, 1 / FPS)
+    rng = np.random.default_rng(7)
+    obs = _observe(path, cams, times, 0.3, rng, fitter.max_obs)
+    # Each camera's centres off by a tenth of the ball's radius the same way in every frame
+    # (shading's pull towards the lit side: up to 0.13 radii measured on rendered clips).
+    uv = np.asarray(obs.uv_px).copy()
+    cam = np.asarray(obs.camera)
+    rad = np.asarray(obs.radius_px)
+    uv[cam == 0] += 0.07 * rad[cam == 0, None] * np.array([1.0, -1.0])
+    uv[cam == 1] += 0.07 * rad[cam == 1, None] * np.array([-1.0, -1.0])
+    obs = obs._replace(uv_px=uv)
+    p0, v0 = path.state_at(times[0])
+    r = fit_segment(fitter.air, initial_theta(False, p0, v0), AERO,
+                    CameraStack.from_cameras(cams), obs)
+    r = type(r)(*(np.asarray(v) for v in r))
+    fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, times[-1] - times[0],
+                 times[-1] - times[0], np.full(2 * len(times), 0.3))
+    err = np.array(fit.crossing_m) - np.array(truth.crossing_m)
+    # The bias moves the crossing by centimetres down the fall ...
+    assert abs(err[2]) > 0.01
+    # ... and the stated errors say so (the fit's scatter alone: a few millimetres).
+    assert abs(err[0]) < 3 * fit.crossing_sigma_m[0] and abs(err[2]) < 3 * fit.crossing_sigma_m[1]

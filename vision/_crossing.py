@@ -430,13 +430,18 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         crossing = st[:3].copy()
         vel = st[3:6]
         grad_c = _depth_gradient(goal, crossing)
-        rate = float(grad_c @ vel)
-        # The crossing point moves with the path and with the crossing time it fixes.
-        dcross = jc[:3] - np.outer(vel, grad_c @ jc[:3]) / (rate if abs(rate) > 1e-6 else 1e-6)
-        cc = dcross @ cov @ dcross.T
+        along = crossing_along(vel, grad_c)
+        # The crossing point moves with the path and with the crossing time it fixes: a
+        # shift of the path by d moves it by (I - v g^T / g.v) d, which for a ball moving
+        # nearly along the line (or falling while it creeps over it) is the shift across the
+        # line times the ratio of the speeds. That holds for the fit's scatter, for each
+        # camera's centre bias (the same in every frame, so not averaged out) and for what
+        # the fit cannot see (calibration, the model past the last observation) alike.
+        dcross = along @ jc[:3]
         extra = SYSTEMATIC_SIGMA_M**2 + (0.5 * MODEL_ACCEL_SIGMA_MPS2 *
                                          max(hi - t_last_obs, 0.0) ** 2) ** 2
-        crossing_sigma = (math.sqrt(max(cc[0, 0], 0) + extra), math.sqrt(max(cc[2, 2], 0) + extra))
+        cc = dcross @ (cov + r.bias_covariance) @ dcross.T + extra * along @ along.T
+        crossing_sigma = (math.sqrt(max(cc[0, 0], 0)), math.sqrt(max(cc[2, 2], 0)))
         through_mouth = entry_face(goal, _interp(r, np.array([lo]))[0][0, :3]) == (1, 0)
     n_obs = len(sigma_px)
     res_px = r.residuals[:n_obs, :2] * sigma_px[:, None]
@@ -469,6 +474,27 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         reach_t_s=t_reach + t_ref, reach_m=st_r[:, :3], reach_v_mps=st_r[:, 3:6],
         reach_cov_m2=cov_r, start_v_mps=st_0[0, 3:6].copy(), start_cov_m2=cov_0,
         through_mouth=through_mouth)
+
+
+def crossing_along(velocity_mps: np.ndarray, depth_gradient: np.ndarray) -> np.ndarray:
+    """How a shift of the path moves where it crosses a surface: ``I - v g^T / (g . v)``.
+
+    The crossing is where the depth (of gradient ``g``) reaches zero; a path shifted by
+    ``d`` gets there ``g . d / (g . v)`` earlier, so the point moves by ``d`` less ``v``
+    times that.
+
+    Arguments:
+        velocity_mps: the ball's velocity at the crossing, m/s.
+        depth_gradient: the depth's gradient there (the surface's normal).
+
+    Returns:
+        ``(3, 3)``.
+    """
+    v = np.asarray(velocity_mps, float)
+    g = np.asarray(depth_gradient, float)
+    rate = float(g @ v)
+    rate = rate if abs(rate) > 1e-6 else math.copysign(1e-6, rate)
+    return np.eye(3) - np.outer(v, g) / rate
 
 
 def entry_face(goal: GoalFrame, outside_m: np.ndarray) -> tuple[int, int]:

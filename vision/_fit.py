@@ -45,6 +45,13 @@ SPIN_PRIOR_RADPS = 30.0
 # Rolling resistance: 0.1 ± 0.05 (see vision._motion).
 ROLLING_PRIOR = 0.05
 HUBER_DELTA = 3.0
+# A blob centre's bias, the same in every frame of one camera over a segment, as a fraction
+# of the ball's radius (1 sigma per image axis): the followed ball's centres in flight are
+# pulled towards its lit side by 0.00-0.13 of its radius, per camera and clip, RMS 0.048
+# (0.034 per axis) over 16 clips and cameras on each rig (benchmarks/README.md, Round 10),
+# while the fits leave their scatter (0.4-1.2 px RMS) to the covariance; no number of frames
+# averages a bias out. (Shading scales with the ball's image, so the bias with its radius.)
+CENTRE_BIAS_RADII = 0.034
 
 
 class CameraStack(NamedTuple):
@@ -112,6 +119,9 @@ class FitResult(NamedTuple):
         grid_rate: ``(N+1, 9)`` its time derivative.
         grid_jacobian: ``(N+1, 9, 9)`` d(state)/d(theta) on the grid.
         residuals: ``(M, 3)`` normalised residuals (u, v, radius) of each observation.
+        bias_covariance: the unknowns' covariance from a constant offset of each camera's
+            centres (:data:`CENTRE_BIAS_RADII` of its radius per image axis), which no
+            number of frames averages out; not in ``covariance``.
     """
 
     theta: Float[Array, " 9"]
@@ -125,6 +135,7 @@ class FitResult(NamedTuple):
     grid_rate: Float[Array, "N 9"]
     grid_jacobian: Float[Array, "N 9 9"]
     residuals: Float[Array, "M 3"]
+    bias_covariance: Float[Array, "9 9"]
 
 
 def _hermite(s, h, y0, f0, y1, f1):
@@ -344,14 +355,43 @@ class TrackFitter(eqx.Module):
         n_free = 6.0 if not self.rolling else 5.0
         dof = jnp.maximum(n_res - n_free, 1.0)
         scale = jnp.maximum(chi2 / dof, 1.0)
-        covariance = scale * jnp.linalg.inv(info + 1e-12 * jnp.eye(9))
+        info_inv = jnp.linalg.inv(info + 1e-12 * jnp.eye(9))
+        covariance = scale * info_inv
+        bias_covariance = _bias_covariance(info_inv, jr, w, cams, obs)
         a_res = jnp.abs(res)
         cost = jnp.sum(jnp.where(a_res <= HUBER_DELTA, 0.5 * res * res,
                                  HUBER_DELTA * (a_res - 0.5 * HUBER_DELTA)))
         return FitResult(
             theta=theta, covariance=covariance, cost=cost, chi2=chi2, dof=dof,
             iterations=iterations, grid_t_s=jnp.arange(self.num_steps + 1) * self.step_s,
-            grid_state=grid, grid_rate=rate, grid_jacobian=j_grid, residuals=res)
+            grid_state=grid, grid_rate=rate, grid_jacobian=j_grid, residuals=res,
+            bias_covariance=bias_covariance)
+
+
+def _bias_covariance(info_inv, jr, w, cams: CameraStack, obs: Observations):
+    """The unknowns' covariance from one constant offset per camera and image axis.
+
+    An offset of camera ``c``'s centres along axis ``a`` by ``b`` radii moves each of its
+    whitened residuals by ``sqrt(w) b radius / sigma``; the least-squares solution moves by
+    ``-(J^T J + P)^-1 J^T`` times that. The offsets (two per camera) are independent, each
+    of :data:`CENTRE_BIAS_RADII`.
+
+    Arguments:
+        info_inv: the inverse of the information ``J^T W J + P``.
+        jr: the IRLS-weighted residual Jacobian, ``(3M, 9)``.
+        w: the IRLS weights, ``(M, 3)``.
+        cams: the cameras (their count sets the offsets').
+        obs: the observations.
+    """
+    n_cams = cams.rotation.shape[0]
+    m = obs.mask.shape[0]
+    mine = (obs.camera[:, None] == jnp.arange(n_cams)[None, :]) & obs.mask[:, None]
+    per = jnp.where(mine, (obs.radius_px / obs.sigma_px)[:, None], 0.0)  # (M, C)
+    eye2 = jnp.eye(3)[:, :2]  # residual axis (u, v, radius) -> offset axis (u, v)
+    shift = per[:, None, :, None] * eye2[None, :, None, :]  # (M, 3, C, 2)
+    shift = shift.reshape(3 * m, 2 * n_cams) * jnp.sqrt(w).reshape(-1, 1)
+    g = info_inv @ (jr.T @ shift)
+    return CENTRE_BIAS_RADII**2 * (g @ g.T)
 
 
 _fit_jit = eqx.filter_jit(lambda fitter, theta0, aero, cams, obs:
