@@ -46,12 +46,14 @@ SPIN_PRIOR_RADPS = 30.0
 ROLLING_PRIOR = 0.05
 HUBER_DELTA = 3.0
 # A blob centre's bias, the same in every frame of one camera over a segment, as a fraction
-# of the ball's radius (1 sigma per image axis): the followed ball's centres in flight are
-# pulled towards its lit side by 0.00-0.13 of its radius, per camera and clip, RMS 0.048
-# (0.034 per axis) over 16 clips and cameras on each rig (benchmarks/README.md, Round 10),
-# while the fits leave their scatter (0.4-1.2 px RMS) to the covariance; no number of frames
-# averages a bias out. (Shading scales with the ball's image, so the bias with its radius.)
-CENTRE_BIAS_RADII = 0.034
+# of the ball's radius (1 sigma per image axis): the followed ball's centres in the air are
+# pulled towards its lit side by a median 0.015-0.023 radii per camera and clip, RMS
+# 0.039-0.055 and up to 0.133 along the light, 0.018 across it: 0.036 per image axis over
+# the 119 cameras and clips of the 2cam-240 plan on both rigs (benchmarks/centre_bias.py;
+# benchmarks/README.md, Round 10). The fits leave the frame-to-frame scatter (0.4-1.2 px
+# RMS) to the covariance; no number of frames averages a bias out. (Shading scales with the
+# ball's image, so the bias with its radius.)
+CENTRE_BIAS_RADII = 0.036
 
 
 class CameraStack(NamedTuple):
