@@ -442,8 +442,8 @@ def test_bias_covariance_is_what_constant_camera_offsets_do_to_the_fit():
     theta0 = initial_theta(False, p0, v0)
     clean = _observe(path, cams, times, 0.0, np.random.default_rng(0), fitter.max_obs)
     clean = clean._replace(sigma_px=np.where(np.asarray(clean.mask), 0.5, 1.0))
-    base = type(r := fit_segment(fitter.air, theta0, AERO, stack, clean))(
-        *(np.asarray(v) for v in r))
+    base = fit_segment(fitter.air, theta0, AERO, stack, clean)
+    base = type(base)(*(np.asarray(v) for v in base))
     # Independent of the propagation: refit with each camera's centres moved by
     # CENTRE_BIAS_RADII of their radius along one axis (finite differences of the whole fit).
     cov = np.zeros((9, 9))
