@@ -7,7 +7,9 @@ through the goal mouth; an entry through another face is no crossing of the line
 is the deepest the centre got into that box. Their uncertainties come from the fit's
 covariance through the path's sensitivities (forward-mode derivatives carried through the
 integrator), with the crossing time's own sensitivity (``dt* = -dy / v_y``) included, plus a
-floor for what the fit cannot see: the calibration's and the detector's systematic errors.
+floor for what the fit cannot see: the calibration's systematic error, and for the crossing
+each camera's centre bias (:attr:`~vision._fit.FitResult.bias_covariance`), both moved with
+the crossing time (:func:`crossing_along`).
 """
 
 from __future__ import annotations
