@@ -421,9 +421,14 @@ class Tracker:
         self.max_misses = max(4, int(round(0.25 * self.fps)))
         # Whole frames are searched about 60 times a second (every instant at lower rates),
         # every fourth of those while a ball is followed; the times they were last done, s.
-        self.search_period_s = max(1, int(round(self.fps / 60.0))) / self.fps
-        self._searched_s = -math.inf
-        self._reacquired_s = -math.inf
+        self.search_every = max(1, int(round(self.fps / 60.0)))
+        self.search_period_s = self.search_every / self.fps
+        # Searches fall on the instants' grid (every ``search_every``-th instant, or every
+        # fourth of those while a ball is followed), whatever happened since the last: a
+        # search due there waits (``_due``) for an instant at which every camera has a frame,
+        # which at one rate is that instant itself. The instant each is pending since.
+        self._search_pending: int | None = None
+        self._reacquire_pending: int | None = None
 
     # -------------------------------------------------------------------------- helpers
 
@@ -474,6 +479,10 @@ class Tracker:
     def step(self, frames: list[Frame | None]) -> StepResult:
         """Process one instant (one frame per camera, None where a camera has none)."""
         self._instant += 1
+        if self._instant % self.search_every == 0:
+            self._reacquire_pending = self._instant
+            if self.ball is None or self._instant % (4 * self.search_every) == 0:
+                self._search_pending = self._instant
         present = [f for f in frames if f is not None]
         t = float(np.mean([f.t_s for f in present]))
         frame_no = present[0].index
@@ -482,22 +491,24 @@ class Tracker:
             self._restart(result)
         if self.ball is not None:
             self._follow(frames, t, frame_no, result)
-        period = self.search_period_s * (1 if self.ball is None else 4)
-        if self._due(frames, t, self._searched_s + period):
-            self._searched_s = t
+        if self._due(frames, self._reacquire_pending):
+            self._reacquire_pending = None  # (done in _follow where it was wanted)
+        if self._due(frames, self._search_pending):
+            self._search_pending = None
             self._search(frames, t, frame_no, result)
         result.ball = self.ball
         return result
 
-    def _due(self, frames, t: float, due_s: float) -> bool:
-        # Whether a search due at ``due_s`` is done at this instant: the first instant from
-        # then on at which every camera has a frame (its candidates pair across cameras), or
-        # any instant once a frame interval of the slowest camera has passed (a camera that
-        # has not started or has ended has none).
-        slack = 0.5 / self.fps  # (the instants' times are not exact multiples)
-        if t < due_s - slack:
+    def _due(self, frames, pending: int | None) -> bool:
+        # Whether a search pending since instant ``pending`` is done at this one: the first
+        # instant from then on at which every camera has a frame (its candidates pair across
+        # cameras), or any once a slower camera's frame interval has passed since (a camera
+        # that has not started or has ended has none). At one rate: the instant it fell due.
+        if pending is None:
             return False
-        return all(f is not None for f in frames) or t >= due_s + self._slowest_period_s - slack
+        waited_s = (self._instant - pending) / self.fps
+        return (all(f is not None for f in frames)
+                or waited_s >= self._slowest_period_s - 1.0 / self.fps - 0.5 / self.fps)
 
     def _follow(self, frames, t, frame_no, result: StepResult) -> None:
         track = self.ball
@@ -553,12 +564,11 @@ class Tracker:
             blobs[k] = blob
             times[k] = frame.t_s
         if (len(blobs) == 1 and len(self.cameras) > 1
-                and t >= self._reacquired_s + self.search_period_s - 0.5 / self.fps
+                and self._due(frames, self._reacquire_pending)
                 and sum(f is not None for f in frames) > 1):
             # One camera sees the ball where the track says: the others may see it elsewhere
             # (the track's depth from one camera can be wrong). Their candidates whose rays
             # meet this one's give the point; a track that was off starts a new segment.
-            self._reacquired_s = t
             found = self._reacquire(frames, blobs, t, shifts, shift_sigma)
             if found is not None:
                 blobs, times = found
