@@ -31,6 +31,20 @@ def _cams():
     return tuple(out)
 
 
+def _fit(fitter, theta0, cams, obs):
+    # One segment's fit, its result as numpy arrays.
+    r = fit_segment(fitter, theta0, AERO, CameraStack.from_cameras(cams), obs)
+    return type(r)(*(np.asarray(v) for v in r))
+
+
+def _assess_window(r, rolling, times, sigma_px):
+    # The margin and crossing of a fit over ``times`` (observed throughout; two cameras, each
+    # centre's error ``sigma_px``).
+    span = times[-1] - times[0]
+    return assess(r, GOAL, 1, 0, rolling, times[0], 0.0, span, span,
+                  np.full(2 * len(times), sigma_px))
+
+
 def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None,
              end_knot=None, seen_by=None):
     cam_i, ts, uv, sig, rad, srad = [], [], [], [], [], []
@@ -64,15 +78,13 @@ def test_fit_recovers_a_curling_shot_and_its_crossing():
     obs = _observe(path, cams, times, 0.4, rng, fitter.max_obs)
     p0, v0 = path.state_at(times[0])
     theta0 = initial_theta(False, p0 + rng.normal(0, 0.05, 3), v0 * 1.03)
-    r = fit_segment(fitter.air, theta0, AERO, CameraStack.from_cameras(cams), obs)
-    r = type(r)(*(np.asarray(v) for v in r))
+    r = _fit(fitter.air, theta0, cams, obs)
     sd = np.sqrt(np.diag(r.covariance))
     # The launch state within four standard errors of the truth; the errors are millimetres.
     assert np.all(np.abs(r.theta[:3] - p0) < 4 * sd[:3] + 1e-4)
     assert np.all(sd[:3] < 0.005)
     assert r.chi2 / r.dof == pytest.approx(1.0, abs=0.25)
-    fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, times[-1] - times[0],
-                 times[-1] - times[0], np.full(2 * len(times), 0.4))
+    fit = _assess_window(r, False, times, 0.4)
     assert fit.crossing_t_s == pytest.approx(t_cross, abs=2e-4)
     err = np.array(fit.crossing_m) - np.array(truth.crossing_m)
     assert abs(err[0]) < 4 * fit.crossing_sigma_m[0] and abs(err[2]) < 4 * fit.crossing_sigma_m[1]
@@ -109,11 +121,8 @@ def test_rolling_fit_and_the_stopping_margin():
     rng = np.random.default_rng(5)
     obs = _observe(path, cams, times, 0.4, rng, fitter.max_obs)
     p0, v0 = path.state_at(times[0])
-    r = fit_segment(fitter.ground, initial_theta(True, p0, v0), AERO,
-                    CameraStack.from_cameras(cams), obs)
-    r = type(r)(*(np.asarray(v) for v in r))
-    fit = assess(r, GOAL, 1, 0, True, times[0], 0.0, times[-1] - times[0],
-                 times[-1] - times[0], np.full(2 * len(times), 0.4))
+    r = _fit(fitter.ground, initial_theta(True, p0, v0), cams, obs)
+    fit = _assess_window(r, True, times, 0.4)
     assert fit.margin_m == pytest.approx(0.02, abs=max(4 * fit.margin_sigma_m, 0.002))
     assert fit.margin_sigma_m < 0.005
 
@@ -476,11 +485,8 @@ def test_the_crossing_sigma_covers_a_camera_bias_off_the_bar():
     uv[cam == 1] += 0.07 * rad[cam == 1, None] * np.array([-1.0, -1.0])
     obs = obs._replace(uv_px=uv)
     p0, v0 = path.state_at(times[0])
-    r = fit_segment(fitter.air, initial_theta(False, p0, v0), AERO,
-                    CameraStack.from_cameras(cams), obs)
-    r = type(r)(*(np.asarray(v) for v in r))
-    fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, times[-1] - times[0],
-                 times[-1] - times[0], np.full(2 * len(times), 0.3))
+    r = _fit(fitter.air, initial_theta(False, p0, v0), cams, obs)
+    fit = _assess_window(r, False, times, 0.3)
     err = np.array(fit.crossing_m) - np.array(truth.crossing_m)
     # The bias moves the crossing by centimetres down the fall ...
     assert abs(err[2]) > 0.01
