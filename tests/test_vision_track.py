@@ -170,3 +170,99 @@ def test_one_camera_sees_a_ball_at_rest_once(rig):
     per_px = (L**2 + H**2) / (H * K[0, 0])
     added = np.sqrt(out.margin_sigma_m**2 - 0.003**2)
     assert added == pytest.approx(per_px * 0.8, rel=0.02)
+
+
+def _flight(t_s):
+    """A shot in the air towards the goal (gravity only), centres at the times, m."""
+    t = np.asarray(t_s)[:, None]
+    return (np.array([0.6, -7.0, 0.4]) + np.array([0.4, 20.0, 3.5]) * t
+            + 0.5 * np.array([0.0, 0.0, -9.81]) * t * t)
+
+
+def _blob(cam, p, rng, sigma_px=0.5):
+    u, v = project(cam, p[None])[0] + rng.normal(0.0, 0.3, 2)
+    return Blob(u, v, 11.0, 0.0, 0.0, 380.0, 1.0, 90.0, False, False, sigma_px)
+
+
+def _lone_track(cameras, rng, n_pairs, n_lone, scale, contact=False):
+    """A track seen by both cameras for ``n_pairs`` instants, then by camera 0 alone for
+    ``n_lone``, those points ``scale`` times as far from camera 0 as the ball (the depth the
+    track's own prediction gave them); ``contact``: the lone ones a new segment."""
+    from vision._reconstruct import triangulate_blobs
+    from vision._track import Track
+
+    track = Track(1)
+    c0 = cameras[0].centre_m
+    times = np.arange(n_pairs + n_lone) / FPS
+    for i, (t, p) in enumerate(zip(times, _flight(times), strict=True)):
+        if i < n_pairs:
+            blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+            point = triangulate_blobs(cameras, blobs, t)
+        else:
+            blobs = {0: _blob(cameras[0], p, rng)}
+            point = Point3(t, c0 + scale * (p - c0), 0.01**2 * np.eye(3), (0,))
+        track.append(Observation(t, i, blobs, dict.fromkeys(blobs, t), point),
+                     new_segment=contact and i == n_pairs)
+    return track
+
+
+def _pair(cameras, t, p_ball, p_other, rng):
+    """Camera 0's blob of the ball with camera 1's of whatever is at ``p_other``."""
+    from vision._reconstruct import triangulate_blobs
+
+    blobs = {0: _blob(cameras[0], p_ball, rng), 1: _blob(cameras[1], p_other, rng)}
+    return Observation(t, 0, blobs, dict.fromkeys(blobs, t),
+                       triangulate_blobs(cameras, blobs, t))
+
+
+def test_a_lone_cameras_depth_is_corrected_by_two_pairs_of_the_ball(rig):
+    # Camera 0 alone from the first frame, its points 30 % too deep (camera 1 started late):
+    # two re-acquired pairs of the ball, 17 ms apart, move every lone point onto the ball.
+    goal, cameras = rig
+    rng = np.random.default_rng(5)
+    tracker = Tracker(cameras, goal, [None, None])
+    track = _lone_track(cameras, rng, 0, 30, 1.3)
+    times = (30 + np.array([3, 7])) / FPS
+    truth = _flight(np.arange(30) / FPS)
+    before = np.array([o.point.position_m for o in track.observations]) - truth
+    assert np.min(np.linalg.norm(before, axis=1)) > 1.0
+    first, second = (_pair(cameras, t, p, p, rng)
+                     for t, p in zip(times, _flight(times), strict=True))
+    assert not tracker._corrects_lone(track, first)  # one pair is not enough
+    assert tracker._corrects_lone(track, second)
+    after = np.array([o.point.position_m for o in track.observations]) - truth
+    assert np.max(np.linalg.norm(after, axis=1)) < 0.05
+
+
+def test_a_lone_cameras_track_is_not_moved_by_a_pair_with_another_object(rig):
+    goal, cameras = rig
+    c0 = cameras[0].centre_m
+    # "still": another ball at rest in the net, on a track camera 0 has followed alone from
+    # the first frame (its blob does not move in camera 1). The others: something on camera
+    # 0's rays at 0.6 of the ball's distance, moving along with them (a path scaled about
+    # camera 0 projects as the ball's does) where both cameras placed the ball before:
+    # "joined", 40 frames before in the same segment (as far as a ball can go since, but no
+    # one motion joins those points, the lone rays since and these); "contact", 12 frames
+    # before, a contact between (only the speed from there is known: too far).
+    cases = (("still", 0, 30, False), ("joined", 20, 40, False), ("contact", 20, 12, True))
+    for name, n_pairs, n_lone, contact in cases:
+        times = (n_pairs + n_lone + np.array([3, 7])) / FPS
+        ball = _flight(times)
+        other = (np.array([[-2.1, 1.16, 0.11]] * 2) if name == "still"
+                 else c0 + 0.6 * (ball - c0))
+        rng = np.random.default_rng(6)
+        tracker = Tracker(cameras, goal, [None, None])
+        track = _lone_track(cameras, rng, n_pairs, n_lone, 1.3 if name == "still" else 1.0,
+                            contact)
+        kept = [o.point.position_m.copy() for o in track.observations]
+        for t, p, q in zip(times, ball, other, strict=True):
+            assert not tracker._corrects_lone(track, _pair(cameras, t, p, q, rng)), name
+        assert all(np.array_equal(o.point.position_m, k)
+                   for o, k in zip(track.observations, kept, strict=True)), name
+        # The ball's own pairs then correct the same track (those of the other object
+        # still within the time the pairs are kept).
+        later = times + 8 / FPS
+        first, second = (_pair(cameras, t, p, p, rng)
+                         for t, p in zip(later, _flight(later), strict=True))
+        tracker._corrects_lone(track, first)
+        assert tracker._corrects_lone(track, second), name

@@ -55,6 +55,15 @@ REPLACE_NEAR_M = 1.5
 MAX_TRACK_OBSERVATIONS = 15000
 # Closer to the goal box than this, m, the ball is measured with every refinement.
 NEAR_GOAL_M = 2.0
+# A re-acquired pair that contradicts a lone camera's track corrects it only with another
+# such pair within this time, s (see Tracker._corrects_lone): at 240 frames/s re-acquisitions
+# come every fourth instant, 17 ms apart.
+LONE_CORRECTION_S = 0.1
+# A ray's standard error along itself where it stands for a lone camera's measurement, m
+# (none, in effect).
+RAY_ONLY_SIGMA_M = 1e3
+# The most of the lone camera's latest rays the correction's motion passes along.
+LONE_CORRECTION_RAYS = 48
 # The smallest part of the ball (its blob's radius over the expected one) that is taken for
 # it where a disc of the expected radius runs through the part's visible edge.
 EDGE_FIT_MIN_RATIO = 0.2
@@ -115,15 +124,17 @@ class Kinematics:
         return p, a @ self.covariance @ a.T
 
 
-def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = None) \
-        -> Kinematics:
+def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = None,
+                  on_ground: bool | None = None) -> Kinematics:
     """Fit ``p0 + v tau + a tau^2 / 2`` to points (GLS with their covariances), with the
-    acceleration's prior: gravity in the air, none for a ball on the ground."""
+    acceleration's prior: gravity in the air, none for a ball on the ground (``on_ground``;
+    None: as :func:`on_the_ground` finds the points)."""
     t_ref = points[-1].t_s if t_ref is None else t_ref
     pos = np.array([p.position_m for p in points])
     cov = np.array([p.covariance for p in points])
     tau = np.array([p.t_s for p in points]) - t_ref
-    on_ground = on_the_ground(pos, cov, radius_m)
+    if on_ground is None:
+        on_ground = on_the_ground(pos, cov, radius_m)
     prior = np.array([0.0, 0.0, 0.0 if on_ground else -GRAVITY_MPS2])
     sig_a = np.array([ACCEL_PRIOR_MPS2, ACCEL_PRIOR_MPS2, 0.3 if on_ground else ACCEL_PRIOR_MPS2])
     w = np.array([p.information for p in points])  # (n, 3, 3)
@@ -323,6 +334,9 @@ class Track:
     pending: tuple | None = None  # (observation, innovation) of a point the segment missed
     ended: bool = False
     continues: int | None = None  # the id of the track this one carries on (bounded memory)
+    # Re-acquired pairs that contradicted a track followed by one camera alone (see
+    # :meth:`Tracker._corrects_lone`), the latest within LONE_CORRECTION_S.
+    corrections: list[Observation] = field(default_factory=list)
     _kin: Kinematics | None = field(default=None, repr=False)
     _kin_key: tuple | None = field(default=None, repr=False)
 
@@ -563,6 +577,7 @@ class Tracker:
                 continue
             blobs[k] = blob
             times[k] = frame.t_s
+        reacquired = False
         if (len(blobs) == 1 and len(self.cameras) > 1
                 and self._due(frames, self._reacquire_pending)
                 and sum(f is not None for f in frames) > 1):
@@ -572,6 +587,7 @@ class Tracker:
             found = self._reacquire(frames, blobs, t, shifts, shift_sigma)
             if found is not None:
                 blobs, times = found
+                reacquired = True
         pair = None
         if len(blobs) == 2:
             pair = triangulate_blobs(self.cameras, blobs, t, shifts, shift_sigma)
@@ -596,8 +612,15 @@ class Tracker:
         chi2 = float(innovation @ solve(s, innovation))
         obs = Observation(t, frame_no, blobs, times, point)
         dt = t - track.last.t_s
-        # A jump no ball can make (beyond the fastest kick) is a wrong blob.
+        # A jump no ball can make (beyond the fastest kick) is a wrong blob, or a lone
+        # camera's depth gone wrong (see _corrects_lone).
         if np.linalg.norm(innovation) > MAX_SPEED_MPS * dt + 0.3 + 3 * spread:
+            if reacquired and len(blobs) == 2 and self._corrects_lone(track, obs):
+                track.misses = 0
+                track.pending = None
+                result.new_observation = True
+                track.append(obs)
+                return
             self._miss(track, result)
             return
         track.misses = 0
@@ -657,6 +680,107 @@ class Tracker:
                 if best is None or point.ray_gap_m < best[0]:
                     best = (point.ray_gap_m, pair, {**times, j: frame.t_s})
         return None if best is None else (best[1], best[2])
+
+    def _corrects_lone(self, track: Track, obs: Observation) -> bool:
+        """Whether a re-acquired pair places the ball that one camera alone has followed, and
+        if so the lone stretch's points moved to the depths it gives.
+
+        One camera's track takes its depth along the rays from its own prediction, which can
+        drift by metres (a camera started late: the ball put on the ground, 2.7 m deep); a
+        pair whose rays meet then lies beyond the jump gate. But the other camera's blob may
+        be another round object (a ball in the net): its ray meets the ball's wherever the
+        ball's ray crosses it. The pair is taken only when (i) another such pair, with the
+        same cameras, came within LONE_CORRECTION_S, (ii) a ball could have gone from the
+        track's last point placed by two cameras to both (the jump gate, from there), and
+        (iii) one motion (constant acceleration, gravity's prior) passes through the pairs'
+        points, along every ray of the lone camera since (those rays are measurements;
+        their depths were the prediction's) and through the points two cameras placed just
+        before in the same segment, its chi-square within 5 standard deviations of its
+        degrees of freedom. The lone points are then moved along their rays to that
+        motion.
+
+        Arguments:
+            track: the followed ball (its last observations one camera's).
+            obs: the re-acquired pair's observation (two cameras).
+
+        Returns:
+            Whether the track was corrected (``obs`` is to be appended).
+        """
+        observations = track.observations
+        lone_cams = {k for o in observations[-3:] for k in o.blobs}
+        if len(lone_cams) != 1 or not all(len(o.blobs) == 1 for o in observations[-3:]):
+            return False
+        (k,) = lone_cams
+        if k not in obs.blobs or len(obs.blobs) != 2:
+            return False
+        (j,) = set(obs.blobs) - {k}
+        track.corrections = [c for c in track.corrections
+                             if obs.t_s - c.t_s <= LONE_CORRECTION_S and set(c.blobs) == {k, j}]
+        earlier = track.corrections[::-1]
+        track.corrections.append(obs)
+        # The lone stretch: the latest observations seen by camera k alone.
+        i0 = len(observations)
+        while i0 > 0 and set(observations[i0 - 1].blobs) == {k}:
+            i0 -= 1
+        lone = observations[max(i0, len(observations) - LONE_CORRECTION_RAYS):]
+        # (An earlier pair of another object does not stop a later one of the ball: each
+        # earlier one is tried with this one, the latest first.)
+        for other in earlier:
+            kin = self._one_motion(track, [other, obs], k, i0, lone)
+            if kin is not None:
+                break
+        else:
+            return False
+        r = self.goal.ball_radius_m
+        for o in lone:
+            p_o, cov_o = kin.predict(o.t_s)
+            ft = o.frame_times.get(k, o.t_s)
+            p_k = kin.predict(ft)[0]
+            point = point_with_prior(self.cameras[k], k, o.blobs[k], p_k,
+                                     cov_o + 0.05**2 * np.eye(3), o.t_s, r)
+            point.position_m = point.position_m + (p_o - p_k)
+            o.point = point
+        track._kin_key = None
+        track.corrections = []
+        return True
+
+    def _one_motion(self, track: Track, pairs: list[Observation], k: int, i0: int,
+                    lone: list[Observation]) -> Kinematics | None:
+        """The motion through re-acquired pairs and a lone camera's rays, if they are one
+        ball's (tests (i)-(iii) of :meth:`_corrects_lone`), else None.
+
+        Arguments:
+            track: the track.
+            pairs: the pairs (the lone camera and another), in time order.
+            k: the lone camera.
+            i0: the index of the lone stretch's first observation.
+            lone: its latest observations.
+        """
+        observations = track.observations
+        anchor = observations[i0 - 1] if i0 > 0 else None
+        if anchor is not None:
+            for p in pairs:
+                reach = (MAX_SPEED_MPS * (p.t_s - anchor.t_s) + 0.3
+                         + 3.0 * p.point.sigma_m + 3.0 * anchor.point.sigma_m)
+                if np.linalg.norm(p.point.position_m - anchor.point.position_m) > reach:
+                    return None
+        rays = [_ray_only(self.cameras[k], o) for o in lone]
+        points = rays + [p.point for p in pairs]
+        if anchor is not None and anchor.segment == track.segments[-1].index:
+            seg = track.segments[-1]
+            before = [o for o in observations[max(seg.first, i0 - 6): i0] if len(o.blobs) > 1]
+            points = [o.point for o in before] + points
+        r = self.goal.ball_radius_m
+        ground = all(p.point.position_m[2] < r + 0.05 for p in pairs)
+        kin = kinematic_fit(points, r, t_ref=pairs[-1].t_s, on_ground=ground)
+        chi2 = 0.0
+        for p in points:
+            d = p.position_m - kin.predict(p.t_s)[0]
+            chi2 += float(d @ p.information @ d)
+        dof = 2 * len(rays) + 3 * (len(points) - len(rays)) - 9 + 3
+        if dof <= 0 or chi2 > dof + 5.0 * math.sqrt(2.0 * dof):
+            return None
+        return kin
 
     def _move_back(self, track: Track) -> None:
         # Re-home up to 4 points before a break that the new segment's extrapolation explains
@@ -996,6 +1120,23 @@ def kinematic_fit_free(points: list[Point3]) -> tuple[float, float]:
     cov = inv(info + 1e-12 * np.eye(3))
     theta = cov @ (a.T @ (w * np.array(rhs)))
     return float(theta[2]), float(math.sqrt(max(cov[2, 2], 0.0)))
+
+
+def _ray_only(camera: Camera, obs: Observation) -> Point3:
+    """A lone camera's observation as what it measured: its ray at its frame time (the point
+    moved onto it), with no information along it (its depth was the track's prediction)."""
+    from ._camera import pixel_rays
+
+    (k, blob), = obs.blobs.items()
+    d = pixel_rays(camera, np.array([[blob.u, blob.v]]))[0]
+    c = camera.centre_m
+    along = float(np.dot(obs.point.position_m - c, d))
+    sigma = blob.sigma_px * max(along, 0.1) / camera.focal_px
+    proj = np.eye(3) - np.outer(d, d)
+    point = Point3(obs.frame_times.get(k, obs.t_s), c + along * d,
+                   sigma**2 * proj + RAY_ONLY_SIGMA_M**2 * np.outer(d, d), (k,))
+    point.__dict__["_information"] = proj / sigma**2 + np.outer(d, d) / RAY_ONLY_SIGMA_M**2
+    return point
 
 
 def _ray_distance(camera: Camera, blob: Blob, point: np.ndarray) -> float:
