@@ -402,7 +402,9 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     margin = float(depth[k])
     grad = _depth_gradient(goal, pos[k])
     g = grad @ jac[k][:3]
-    var = float(g @ cov @ g)
+    # (Each camera's centre bias is the same in every frame: the fit does not average it
+    # out, and it moves the margin as it moves the crossing.)
+    var = float(g @ (cov + r.bias_covariance) @ g)
     beyond = max(t[k] - t_last_obs, 0.0)
     model = 0.5 * MODEL_ACCEL_SIGMA_MPS2 * beyond**2
     margin_sigma = math.sqrt(max(var, 0.0) + SYSTEMATIC_SIGMA_M**2 + model**2)
