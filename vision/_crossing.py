@@ -47,6 +47,9 @@ MODEL_ACCEL_SIGMA_MPS2 = 3.0
 # detector lines); its bias (the median: 0.9 at 240 fps, 0.75 at 60 fps) gravity's curvature
 # takes out in the air.
 LONE_SCALE_SIGMA = 0.15
+# Where along its ray a lone camera's point may be, relative to where its size puts it (the
+# measured/true radius runs 0.57-0.99, 10th to 90th percentile: benchmarks/README.md).
+LONE_DEPTH_SCALES = (0.6, 0.75, 0.9, 1.1, 1.3, 1.6)
 # A fit within this RMS image residual explains the images (good fits of rendered clips
 # leave 0.4-1.2 px: benchmarks/README.md), px.
 LONE_GROUND_RMS_PX = 1.5
@@ -206,6 +209,14 @@ class SegmentFitter:
         # A ball clearly in the air is fitted in the air; one near the ground both ways, and
         # the model that explains it better (chi-square plus twice its unknowns) is kept.
         low = float(np.median(heights)) < self.goal.ball_radius_m + 0.3
+        cams_seen = {k for o in window for k in o.blobs}
+        use_size = len(cams_seen) == 1
+        if use_size and not low:
+            # One camera's heights are its blobs' sizes: a ball on the ground whose blob reads
+            # large (merged with a hand or its shadow, blurred) sits nearer the camera, up its
+            # ray. Where the rays meet the ground within the size's range, the roll is tried
+            # too.
+            low = self._ray_meets_ground(window, next(iter(cams_seen)))
         models = [True, False] if low else [False]
         t_ref = min(min(o.frame_times.values()) for o in window)
         if knot is not None and not (t_last - self.window_s <= knot[0] <= t_ref):
@@ -216,8 +227,6 @@ class SegmentFitter:
                                          + 0.5 * self.extra_s):
             end_knot = None
         cams, ts, uv, sig, rad, sig_rad = [], [], [], [], [], []
-        cams_seen = {k for o in window for k in o.blobs}
-        use_size = len(cams_seen) == 1
         for o in window:
             for k, b in o.blobs.items():
                 cams.append(k)
@@ -336,6 +345,17 @@ class SegmentFitter:
                                     math.hypot(fit.crossing_sigma_m[1], d[2]))
         return fit
 
+
+    def _ray_meets_ground(self, window, k_cam: int) -> bool:
+        # The scale about the camera that takes the median point to the plane of a ball's
+        # centre on the ground, within the range its size allows.
+        c = self.cameras[k_cam].centre_m
+        p = np.median(np.array([o.point.position_m for o in window]), axis=0)
+        dz = float(p[2] - c[2])
+        if dz > -1e-6:
+            return False
+        s = (self.goal.ball_radius_m - c[2]) / dz
+        return LONE_DEPTH_SCALES[0] <= s <= LONE_DEPTH_SCALES[-1]
 
     def _lone_camera_depths(self, points, camera: Camera, rolling: bool):
         """Better depths for one camera's points than the ball's size gives (a blob's radius

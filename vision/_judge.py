@@ -25,6 +25,7 @@ import numpy as np
 from . import _linalg
 from ._calibration import Calibration
 from ._crossing import (
+    LONE_DEPTH_SCALES,
     LONE_GROUND_RMS_PX,
     SegmentFit,
     SegmentFitter,
@@ -50,8 +51,6 @@ from ._video import Frame, instant_rate
 NEAR_BOX_M = 0.6
 # A play at the goal: the ball came this close to the goal box, m.
 RELEVANT_M = 2.5
-# Where along its ray a lone camera's point may be, relative to where its size puts it.
-LONE_DEPTH_SCALES = (0.6, 0.75, 0.9, 1.1, 1.3, 1.6)
 # Where along its ray a lone camera's point could be at all (a blob merged with something,
 # or cut by it, has a size far from the ball's): what "never near the goal" is judged on.
 LONE_RAY_SCALES = tuple(np.linspace(0.3, 3.0, 28))
