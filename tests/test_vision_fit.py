@@ -492,3 +492,69 @@ def test_the_crossing_sigma_covers_a_camera_bias_off_the_bar():
     assert abs(err[2]) > 0.01
     # ... and the stated errors say so (the fit's scatter alone: a few millimetres).
     assert abs(err[0]) < 3 * fit.crossing_sigma_m[0] and abs(err[2]) < 3 * fit.crossing_sigma_m[1]
+
+
+def test_the_margin_sigma_holds_each_camera_bias_as_refits_move_it():
+    # Each camera's centre bias (the same in every frame) moves the margin as it moves the
+    # crossing: its share of the margin's stated variance is what refits with every camera's
+    # centres moved by CENTRE_BIAS_RADII of their radius do to the margin (finite
+    # differences of the whole fit and of the deepest point's search).
+    from vision._fit import CENTRE_BIAS_RADII
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    path, _ = _bar_drop()
+    times = np.arange(0.0, 0.11, 1 / FPS)
+    clean = _observe(path, cams, times, 0.0, np.random.default_rng(0), fitter.max_obs)
+    clean = clean._replace(sigma_px=np.where(np.asarray(clean.mask), 0.5, 1.0))
+    p0, v0 = path.state_at(times[0])
+    base = _fit(fitter.air, initial_theta(False, p0, v0), cams, clean)
+    fit = _assess_window(base, False, times, 0.5)
+    scatter = _assess_window(base._replace(bias_covariance=0.0 * base.bias_covariance), False,
+                             times, 0.5)
+    var_fd = 0.0
+    for k in range(len(cams)):
+        for a in range(2):
+            uv = np.asarray(clean.uv_px).copy()
+            mine = np.asarray(clean.camera) == k
+            uv[mine, a] += CENTRE_BIAS_RADII * np.asarray(clean.radius_px)[mine]
+            moved = _fit(fitter.air, base.theta, cams, clean._replace(uv_px=uv))
+            var_fd += (_assess_window(moved, False, times, 0.5).margin_m - fit.margin_m) ** 2
+    stated = np.sqrt(fit.margin_sigma_m**2 - scatter.margin_sigma_m**2)
+    assert np.sqrt(var_fd) > 1e-3  # millimetres of margin from a fraction of a pixel
+    np.testing.assert_allclose(stated, np.sqrt(var_fd), rtol=0.1)
+
+
+def test_one_camera_fits_a_ball_at_rest_whose_blob_reads_large_on_the_ground():
+    # A ball stopped 1 cm over the line, seen by one camera only (the other blocked), whose
+    # blob reads 1.3 times the ball (merged with a keeper's glove, say): its size puts it
+    # 1.5 m up the ray, in the air. The ray meets the ground within the size's range, so
+    # the roll is tried too, and it explains a ball that does not move: it lies on the
+    # ground where that ray meets it, 1 cm over the line.
+    from types import SimpleNamespace
+
+    from vision import Blob
+    from vision._reconstruct import point_from_size
+    from vision._track import Observation
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    ball = np.array([0.5, 0.0, 0.11])
+    ball[1] += 0.01 - float(GOAL.box_depth_m(ball))
+    cam = cams[1]
+    depth = ball @ cam.R[2] + cam.tvec[2]
+    rng = np.random.default_rng(3)
+    window = []
+    for i in range(30):
+        t = i / FPS
+        u, v = project(cam, ball[None])[0] + rng.normal(0.0, 0.02, 2)
+        blob = Blob(u, v, 1.3 * cam.focal_px * 0.11 / depth, 0.0, 0.0, 380.0, 1.0, 90.0,
+                    False, False, 0.5)
+        point = point_from_size(cam, 1, blob, 0.11, t)
+        window.append(Observation(t, i, {1: blob}, {1: t}, point))
+    assert np.median([o.point.position_m[2] for o in window]) > 0.11 + 0.3
+    track = SimpleNamespace(id=1, segment_points=lambda k: window)
+    fit = fitter.fit(track, 0, closed=False)
+    assert fit.rolling and fit.at_rest and np.isfinite(fit.margin_sigma_m)
+    assert abs(fit.margin_m - 0.01) < 0.005
+    assert abs(fit.margin_m - 0.01) < 3 * fit.margin_sigma_m
