@@ -83,6 +83,8 @@ def test_calibration_defaults_from_the_preset():
     (lambda o: o["cameras"][0].update(fps=0), "fps = 0 is outside"),
     (lambda o: o["cameras"][0].update(image_size=[0, 720]), "image_size"),
     (lambda o: o["cameras"][0].update(rvec=[0, "x", 0]), "rvec[1] must be a number"),
+    (lambda o: o["cameras"][0].update(dist=[float("nan"), 0, 0, 0, 0]),
+     "dist[0] must be a finite number, got nan"),
     (lambda o: o["goal"].update(preset="rugby"), "valid presets are"),
     (lambda o: o["ball"].update(radius=5), "ball.radius = 5 is outside"),
 ])

@@ -173,6 +173,8 @@ def _number(value, where: str, lo: float = -math.inf, hi: float = math.inf,
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise CalibrationError(f"{where} must be a number, got {json.dumps(value)[:40]}")
     value = float(value)
+    if not math.isfinite(value):
+        raise CalibrationError(f"{where} must be a finite number, got {value:g}")
     below = value <= lo if open_lo else value < lo
     if not math.isfinite(value) or below or value > hi:
         bracket = "(" if open_lo else "["
