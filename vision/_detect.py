@@ -50,6 +50,14 @@ BLACK_DN = 16.0
 # Two radii hold a sphere's whole shadow for a sun 53 degrees up or higher (its far end at
 # r cot(s / 2) from the contact point); a lower sun's lies further out along one direction.
 GROUND_REACH_RADII = 2.0
+# What an edge point on the ball's shaded side (its outward normal away from the light) that
+# lies inside the fitted disc weighs in the edge fit, relative to the rest: the shading fades
+# into a background of its colour there, and the edge located lies inside the silhouette by
+# up to 4 px, never outside (benchmarks/README.md, Round 11). Not zero: a true edge point
+# there lies inside by its noise half the time, and dropping those lets the lit side's
+# outward noise push the disc away from the light (measured: 0.02 -> 0.03 radii median
+# offset); 0.2-0.5 measure alike.
+SHADED_INSIDE_WEIGHT = 0.3
 
 
 @dataclass
@@ -664,19 +672,17 @@ class BallDetector:
             if expected_radius_px >= 8.0 and located is not None and located.sum() >= 10:
                 fit_points = edge[located]
                 radius_sigma = 0.02 * expected_radius_px + 0.2
-                fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
-                                    expected_radius_px, radius_sigma,
-                                    robust="tukey", iterations=4, inward_px=0.0,
-                                    max_length_px=max_length)
+                inward = 0.0
                 reliable = located
             elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
                 fit_points = pts[::stride][reliable]
                 radius_sigma = 0.04 * expected_radius_px + 0.3
-                fit = enclosing_fit(fit_points, (mu_x, mu_y), angle, length,
-                                    expected_radius_px, radius_sigma,
-                                    robust="tukey", iterations=4, max_length_px=max_length)
+                inward = 0.5
             else:
-                fit = None
+                fit_points = None
+            fit = None if fit_points is None else enclosing_fit(
+                fit_points, (mu_x, mu_y), angle, length, expected_radius_px, radius_sigma,
+                robust="tukey", iterations=4, inward_px=inward, max_length_px=max_length)
             if fit is not None and not _explains(fit_points, fit, angle, expected_radius_px,
                                                  radius_sigma):
                 # The disc of the ball's radius runs through too few of the edge points (a
@@ -689,6 +695,21 @@ class BallDetector:
                 edge_fit = True
                 # The edge seen is shorter than the whole outline: less precise.
                 sigma = (0.5 + 0.02 * length + 0.3 * shift + 0.5 * (1.0 - reliable.mean()))
+                # On the ball's shaded side the edge is found inside the silhouette, where the
+                # shading fades into the background (1.3-4.4 px on rendered clips, none on the
+                # lit side: benchmarks/README.md, Round 11), and the disc above is pulled
+                # towards the light by it. Refitted from there with the lit side told from
+                # the blob's own brightness: the shaded side's points inside the disc count
+                # less. (The stated error stays the first fit's: the edge seen is no longer.)
+                lit = _lit_direction(frame.y[gy0:gy0 + filled.shape[0],
+                                             gx0:gx0 + filled.shape[1]], filled)
+                again = None if lit is None else enclosing_fit(
+                    fit_points, (cx, cy), angle, length, expected_radius_px, radius_sigma,
+                    robust="tukey", iterations=4, inward_px=inward, max_length_px=max_length,
+                    light=lit)
+                if again is not None and _explains(fit_points, again, angle,
+                                                   expected_radius_px, radius_sigma):
+                    cx, cy, length = again[0], again[1], again[2]
         half = cv2.resize(filled, (max(filled.shape[1] // 2, 1), max(filled.shape[0] // 2, 1)),
                           interpolation=cv2.INTER_NEAREST)
         hy, hx = gy0 // 2, gx0 // 2
@@ -901,7 +922,8 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
 
 def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radius: float,
                   radius_sigma: float, iterations: int = 6, robust: str = "asym",
-                  inward_px: float = 0.5, max_length_px: float = math.inf):
+                  inward_px: float = 0.5, max_length_px: float = math.inf,
+                  light: np.ndarray | None = None):
     """Fit a disc swept along ``angle`` (a blurred ball) to a blob's outline, from outside.
 
     The outline of a shaded ball is exact on its lit side and cut short on its dark side (and
@@ -923,6 +945,9 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         inward_px: how far inside the edge the points lie (0.5 for outline pixel centres,
             0 for located edge points), px.
         max_length_px: the longest streak allowed (the ball's motion over a frame), px.
+        light: the image direction of the ball's lit side (unit), or None: points on the
+            side away from it that lie inside the disc weigh ``SHADED_INSIDE_WEIGHT`` times
+            as much (a shaded side is located inside the silhouette, never outside it).
 
     Returns:
         ``(u, v, length, radius)`` or None when the fit fails.
@@ -945,6 +970,9 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     jac[3] = 1.0
     # The radius prior and a little damping, on the normal equations' diagonal.
     damping = np.diag([1e-6, 1e-6, 1e-6, 1e-6 + 1.0 / radius_sigma**2])
+    if light is not None:
+        la = light[0] * d0 + light[1] * d1
+        lb = light[1] * d0 - light[0] * d1
     for _ in range(iterations):
         a = pa - ca
         b = pb - cb
@@ -962,6 +990,11 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
             w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
         np.divide(qa, dist, out=jac[0])
         np.divide(b, dist, out=jac[1])
+        if light is not None:
+            # (The points' outward normals against the light: the shaded side's inside the
+            # disc is where the shading, not the edge, may have put them.)
+            shaded_inside = (jac[0] * la + jac[1] * lb <= 0.0) & (e < 0.0)
+            w = np.where(shaded_inside, SHADED_INSIDE_WEIGHT * w, w)
         np.multiply(jac[0], np.sign(a), out=jac[2])  # (zero where the point is beside it)
         jw = jac * w
         lhs = jw @ jac.T + damping
@@ -987,6 +1020,29 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     if not (np.isfinite(cx) and np.isfinite(cy) and r > 0.5):
         return None
     return cx, cy, 2.0 * h, r
+
+
+def _lit_direction(y: np.ndarray, filled: np.ndarray) -> np.ndarray | None:
+    """The image direction of a blob's lit side, from its own brightness: its luma-weighted
+    centroid (luma above black, ``BLACK_DN``) less its plain one (a ball lit from one side
+    is brighter towards it, whatever its colours and the background).
+
+    Arguments:
+        y: the blob's box of the frame's luma (uint8).
+        filled: the blob's mask over the same box (uint8, 0 or 1).
+
+    Returns:
+        A unit ``(du, dv)``, or None where the blob's brightness has no direction.
+    """
+    lum = cv2.multiply(cv2.subtract(y, BLACK_DN), filled, dtype=cv2.CV_32F)
+    m1 = cv2.moments(lum)
+    m0 = cv2.moments(filled, binaryImage=True)
+    if m1["m00"] <= 0 or m0["m00"] <= 0:
+        return None
+    g = np.array([m1["m10"] / m1["m00"] - m0["m10"] / m0["m00"],
+                  m1["m01"] / m1["m00"] - m0["m01"] / m0["m00"]])
+    n = float(np.hypot(g[0], g[1]))
+    return None if n < 1e-6 else g / n
 
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
