@@ -196,6 +196,62 @@ def test_detector_finds_a_shaded_ball_and_refuses_a_ghost():
     assert det.search(_frame(bg)) == []
 
 
+def _lambert_ball(bg, cx, cy, r, sun, dark, ss=4):
+    # A sphere of radius r px seen along +z (image x right, y down), lit by a sun in the unit
+    # direction ``sun`` (towards it): the colour from ``dark`` (unlit) to white by the
+    # cosine of the sun's angle (gamma 2.2), anti-aliased over ss x ss samples a pixel.
+    img = bg.astype(np.float64).copy()
+    x0, y0 = int(cx - r) - 2, int(cy - r) - 2
+    n = int(2 * r) + 5
+    yy, xx = (np.mgrid[0:n * ss, 0:n * ss] + 0.5) / ss - 0.5
+    nx, ny = (xx + x0 - cx) / r, (yy + y0 - cy) / r
+    rho2 = nx * nx + ny * ny
+    s = np.asarray(sun, float) / np.linalg.norm(sun)
+    nz = -np.sqrt(np.clip(1.0 - rho2, 0.0, 1.0))
+    shade = np.clip(nx * s[0] + ny * s[1] + nz * s[2], 0.0, 1.0) ** (1.0 / 2.2)
+    colour = dark + shade[..., None] * (np.array([225.0, 225.0, 225.0]) - dark)
+    patch = np.where((rho2 < 1.0)[..., None], colour, img[y0:y0 + n, x0:x0 + n].repeat(
+        ss, 0).repeat(ss, 1))
+    img[y0:y0 + n, x0:x0 + n] = patch.reshape(n, ss, n, ss, 3).mean(axis=(1, 3))
+    return img.round().astype(np.uint8)
+
+
+@pytest.mark.parametrize("sun, r, dark_of_grass, old_px, new_px", [
+    # Lit from the upper right and a little from the camera's side; the shaded lower left
+    # fades part way into the grass: the blob's edge there lies inside the silhouette.
+    ((1.0, -1.0, -0.5), 10.0, (0.6, 45.0), 0.55, 0.35),
+    # Lit from the right across the line of sight (half the ball lit), the shaded half
+    # almost the grass's colour: only the lit half is a blob.
+    ((1.0, 0.0, 0.0), 14.0, (0.9, 12.0), 1.5, 1.2)])
+def test_edge_fit_of_a_shaded_ball_counts_its_lit_side(monkeypatch, sun, r, dark_of_grass,
+                                                        old_px, new_px):
+    # The disc of the ball's radius fitted to the located edge is pulled towards the light
+    # by the shaded side's edge points (found inside the silhouette, where the shading
+    # fades into the grass); told the lit side from the blob's brightness, the refit is not.
+    import vision._detect as detect
+
+    scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360))
+    det = BallDetector(scene.cameras[0], GOAL)
+    grass = np.array((50.0, 120.0, 60.0))
+    bg = np.zeros((360, 640, 3), np.uint8)
+    bg[:] = grass
+    det.initialise([_frame(bg)] * 3)
+    cx, cy = 320.3, 180.6
+    img = _lambert_ball(bg, cx, cy, r, sun, grass * dark_of_grass[0] + dark_of_grass[1])
+    light = np.array(sun[:2]) / math.hypot(*sun[:2])
+
+    def error(b):
+        assert b is not None and b.edge_fit
+        return np.array([b.u - cx, b.v - cy])
+
+    new = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r))
+    with monkeypatch.context() as m:
+        m.setattr(detect, "_lit_direction", lambda y, filled: None)
+        old = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r))
+    assert old @ light > old_px  # (the first fit alone: towards the light)
+    assert math.hypot(*new) < new_px
+
+
 def test_edge_fit_keeps_the_streak_within_the_motion():
     # Edge points on the upper arc of a circle only (the lower side hidden): a streak of the
     # ball's radius along the vertical fits them as well as the disc does, its middle moved
