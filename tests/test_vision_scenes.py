@@ -223,8 +223,7 @@ def _lambert_ball(bg, cx, cy, r, sun, dark, ss=4):
     # Lit from the right across the line of sight (half the ball lit), the shaded half
     # almost the grass's colour: only the lit half is a blob.
     ((1.0, 0.0, 0.0), 14.0, (0.9, 12.0), 1.5, 1.2)])
-def test_edge_fit_of_a_shaded_ball_counts_its_lit_side(monkeypatch, sun, r, dark_of_grass,
-                                                        old_px, new_px):
+def test_edge_fit_of_a_shaded_ball_counts_its_lit_side(sun, r, dark_of_grass, old_px, new_px):
     # The disc of the ball's radius fitted to the located edge is pulled towards the light
     # by the shaded side's edge points (found inside the silhouette, where the shading
     # fades into the grass); told the lit side from the blob's brightness, the refit is not.
@@ -244,12 +243,15 @@ def test_edge_fit_of_a_shaded_ball_counts_its_lit_side(monkeypatch, sun, r, dark
         assert b is not None and b.edge_fit
         return np.array([b.u - cx, b.v - cy])
 
-    new = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r))
-    with monkeypatch.context() as m:
-        m.setattr(detect, "_lit_direction", lambda y, filled: None)
-        old = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r))
+    # The radius known (a ball followed by two cameras), and not known (no refit).
+    new = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r, radius_sigma_px=0.05))
+    old = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r))
     assert old @ light > old_px  # (the first fit alone: towards the light)
     assert math.hypot(*new) < new_px
+    # A radius known no better than the refit's bound: the first fit stands.
+    loose = error(det.measure(_frame(img), cx + 1.0, cy - 1.0, 40.0, r,
+                              radius_sigma_px=2.0 * detect.LIT_REFIT_RADIUS_SIGMA_PX))
+    np.testing.assert_allclose(loose, old, atol=1e-9)
 
 
 def test_edge_fit_keeps_the_streak_within_the_motion():

@@ -58,6 +58,14 @@ GROUND_REACH_RADII = 2.0
 # outward noise push the disc away from the light (measured: 0.02 -> 0.03 radii median
 # offset); 0.2-0.5 measure alike.
 SHADED_INSIDE_WEIGHT = 0.3
+# The lit side's edge places the centre along the light only as well as the disc's radius is
+# known (a disc too small by dr sits dr towards the light): the refit with the lit side
+# counting more is made where the predicted radius's standard error is below this, a half
+# of the half pixel that compression and noise leave in any centre (px). A ball followed by
+# two cameras has its depth to centimetres (0.01-0.05 px of radius); one seen by one camera
+# alone, or a candidate not yet followed, has not (a lone camera's 60 fps clip: radius 11.1
+# px predicted, 14.1 true, the refit 0.7 px worse: benchmarks/README.md, Round 11).
+LIT_REFIT_RADIUS_SIGMA_PX = 0.25
 
 
 @dataclass
@@ -458,7 +466,8 @@ class BallDetector:
 
     def measure(self, frame: Frame, u0: float, v0: float, reach_px: float,
                 expected_radius_px: float | None, precise: bool = True,
-                max_length_px: float | None = None) -> Blob | None:
+                max_length_px: float | None = None,
+                radius_sigma_px: float | None = None) -> Blob | None:
         """Measure the blob nearest ``(u0, v0)`` within ``reach_px`` at full resolution.
 
         Arguments:
@@ -470,6 +479,10 @@ class BallDetector:
             precise: refine the centre where the ball's edge is hidden or shaded (the part of
                 the work that costs most; the tracker asks for it near the goal).
             max_length_px: the longest streak the ball's motion allows (None: any), px.
+            radius_sigma_px: the standard error of ``expected_radius_px`` (None: unknown),
+                px. Where it is below ``LIT_REFIT_RADIUS_SIGMA_PX`` the edge fit is refitted
+                with the ball's lit side counting more (a part of the edge places the centre
+                only as well as the radius is known).
 
         Returns:
             The :class:`Blob`, or None when nothing plausible is there.
@@ -701,15 +714,17 @@ class BallDetector:
                 # towards the light by it. Refitted from there with the lit side told from
                 # the blob's own brightness: the shaded side's points inside the disc count
                 # less. (The stated error stays the first fit's: the edge seen is no longer.)
-                lit = _lit_direction(frame.y[gy0:gy0 + filled.shape[0],
-                                             gx0:gx0 + filled.shape[1]], filled)
+                known = radius_sigma_px is not None and \
+                    radius_sigma_px < LIT_REFIT_RADIUS_SIGMA_PX
+                lit = None if not known else _lit_direction(
+                    frame.y[gy0:gy0 + filled.shape[0], gx0:gx0 + filled.shape[1]], filled)
                 again = None if lit is None else enclosing_fit(
                     fit_points, (cx, cy), angle, length, expected_radius_px, radius_sigma,
                     robust="tukey", iterations=4, inward_px=inward, max_length_px=max_length,
                     light=lit)
                 if again is not None and _explains(fit_points, again, angle,
                                                    expected_radius_px, radius_sigma):
-                    cx, cy, length = again[0], again[1], again[2]
+                    cx, cy = again[0], again[1]
         half = cv2.resize(filled, (max(filled.shape[1] // 2, 1), max(filled.shape[0] // 2, 1)),
                           interpolation=cv2.INTER_NEAREST)
         hy, hx = gy0 // 2, gx0 // 2
