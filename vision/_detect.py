@@ -64,7 +64,8 @@ SHADED_INSIDE_WEIGHT = 0.3
 # of the half pixel that compression and noise leave in any centre (px). A ball followed by
 # two cameras has its depth to centimetres (0.01-0.05 px of radius); one seen by one camera
 # alone, or a candidate not yet followed, has not (a lone camera's 60 fps clip: radius 11.1
-# px predicted, 14.1 true, the refit 0.7 px worse: benchmarks/README.md, Round 11).
+# px predicted, 14.1 true, the refit 0.7 px worse, at a stated 0.06 px: the tracker gives
+# none there; benchmarks/README.md, Round 11).
 LIT_REFIT_RADIUS_SIGMA_PX = 0.25
 
 

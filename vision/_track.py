@@ -566,8 +566,11 @@ class Tracker:
             # moved along). None after a miss (a contact may have changed the motion).
             longest = None if track.misses else \
                 (speed + 3.0 * sigma_v) / cam.fps * cam.focal_px / depth
-            # The radius's error from the depth's (the prediction's along the optical axis).
-            rad_sigma = rad * math.sqrt(max(float(cam.R[2] @ cov_pred @ cam.R[2]), 0.0)) / depth
+            # The radius's error from the depth's (the prediction's along the optical axis),
+            # where the depth is triangulated (the last observation seen by two cameras or
+            # more): a lone camera's depth error is not what its fit states (None).
+            rad_sigma = None if len(track.last.blobs) < 2 else \
+                rad * math.sqrt(max(float(cam.R[2] @ cov_pred @ cam.R[2]), 0.0)) / depth
             blob = self.detectors[k].measure(frame, uv[0], uv[1], reach, rad, precise=near,
                                              max_length_px=longest, radius_sigma_px=rad_sigma)
             if blob is None:
