@@ -6,6 +6,7 @@ import json
 import random
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -218,6 +219,42 @@ def test_cameras_out_of_sync(clips, capsys, tmp_path):
     assert code in (4, 5)
     assert "out of sync" in one_error(err) or "no moving ball" in one_error(err)
     assert not any(json.loads(x)["event"] == "goal" for x in out.splitlines())
+
+
+def test_videos_in_the_wrong_order_are_reported(clips, capsys):
+    # The goal clip's videos given in the other order: each camera's calibration puts the
+    # goal frame where its video has none. Reported for both, and no goal.
+    clip = clips["goal"]
+    code, out, err = judge(capsys, clip, "--json",
+                           videos=[clip / "cam1.mp4", clip / "cam0.mp4"])
+    events = lines(out)
+    warned = [e["message"] for e in events if e["event"] == "warning"
+              and "goal frame is not where the calibration puts it" in e["message"]]
+    assert sorted(m.split(":")[0] for m in warned) == ["cam0", "cam1"], warned
+    assert not any(e["event"] == "goal" for e in events)
+
+
+def test_frame_check_tells_a_moved_camera(clips):
+    # The check itself, on the goal clip's background: each camera's own calibration passes,
+    # the same camera knocked by 4 degrees (about 32 px here) does not.
+    from vision._frame_check import FRAME_EDGE_RATIO_MIN, frame_edge_ratio
+    from vision._goal import GoalFrame
+    from vision._video import FileSource
+
+    clip = clips["goal"]
+    calib = load_calibration(clip / "calib.json")
+    goal = GoalFrame.from_calibration(calib)
+    for k, camera in enumerate(calib.cameras):
+        source = FileSource(clip / f"{camera.name}.mp4", camera, k)
+        luma = source.next().y
+        source.close()
+        assert frame_edge_ratio(camera, goal, luma) > FRAME_EDGE_RATIO_MIN + 0.3
+        # Knocked: turned 4 degrees about its centre, half pan, half tilt: X_c' = P (R X + t).
+        a = np.radians(4.0) / np.sqrt(2.0)
+        pan = cv2.Rodrigues(np.array([a, a, 0.0]))[0]
+        turned = replace(camera, rvec=cv2.Rodrigues(pan @ camera.R)[0].ravel(),
+                         tvec=pan @ camera.tvec)
+        assert frame_edge_ratio(turned, goal, luma) < FRAME_EDGE_RATIO_MIN
 
 
 def _goal(capsys, clip, calibration=None):

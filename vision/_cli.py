@@ -600,6 +600,9 @@ def _judge_loop(args, calib, sources) -> int:
                 for key in sorted(arrivals)[: len(arrivals) // 2]:
                     del arrivals[key]
             emit(judge.feed(group))
+            for message in judge.warnings:
+                output.warning(message)
+            judge.warnings.clear()
             for k, s in enumerate(sources):
                 dropped = getattr(s, "dropped", 0)
                 if dropped > reported_drops[k]:
@@ -609,6 +612,8 @@ def _judge_loop(args, calib, sources) -> int:
             if deadline is not None and time.monotonic() > deadline:
                 break
         emit(judge.finish())
+        for message in judge.warnings:
+            output.warning(message)
     except KeyboardInterrupt:
         emit(judge.finish())
         output.warning("interrupted")

@@ -43,6 +43,7 @@ from ._decision import (
     verdict,
 )
 from ._detect import BallDetector
+from ._frame_check import frame_mismatch
 from ._goal import GoalFrame
 from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
 from ._video import Frame, instant_rate
@@ -148,6 +149,9 @@ class Judge:
         self.decisions: list[Decision] = []
         self.fit_seconds = 0.0
         self.fits = 0
+        # Warnings about the input that do not stop the judging (a camera whose calibration
+        # does not match its video), for the caller to report and clear.
+        self.warnings: list[str] = []
         self.last_frame = -1
         self.last_t_s = math.nan
         _linalg.load()
@@ -167,7 +171,7 @@ class Judge:
                     bucket = self._init_frames[k]
                     bucket.append(f)
                     if len(bucket) >= self._init_needed[k]:
-                        self.detectors[k].initialise(bucket[:: self._spacing[k]][:5])
+                        self._initialise(k, bucket[:: self._spacing[k]][:5])
                         self._init_frames[k] = []
             if len(self._buffer) < self._init_instants and not all(
                     d.ready for d, f in zip(self.detectors, frames, strict=True) if f is not None):
@@ -178,6 +182,13 @@ class Judge:
                 out.extend(self._process(group))
             return out
         return self._process(frames)
+
+    def _initialise(self, k: int, frames: list[Frame]) -> None:
+        # Camera k's background, and whether the goal frame is where its calibration says.
+        self.detectors[k].initialise(frames)
+        warning = frame_mismatch(self.cameras[k], self.goal, self.detectors[k].bg_y)
+        if warning is not None:
+            self.warnings.append(warning)
 
     def _process(self, frames: list[Frame | None]) -> list[Decision]:
         usable = [f if f is not None and self.detectors[k].ready else None
@@ -246,7 +257,7 @@ class Judge:
             # A stream shorter than the background needs: use what there is.
             for k, d in enumerate(self.detectors):
                 if not d.ready and self._init_frames[k]:
-                    d.initialise(self._init_frames[k][:: self._spacing[k]][:5])
+                    self._initialise(k, self._init_frames[k][:: self._spacing[k]][:5])
             pending, self._buffer = self._buffer, []
             for group in pending:
                 out.extend(self._process(group))
