@@ -42,6 +42,17 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
         outline are in the image.
     """
     tubes = _frame_tubes(camera, goal)
+    rows, cols = np.nonzero(tubes.any(axis=1))[0], np.nonzero(tubes.any(axis=0))[0]
+    if len(rows) == 0:
+        return float("nan")
+    # Only the frame's neighbourhood, as far as the shifts below reach (the frame covers a
+    # part of the image: a tenth of the work at full size).
+    step = max(2, int(round(0.016 * camera.width)))
+    pad = 2 * step + 8
+    v0, v1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, tubes.shape[0])
+    u0, u1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, tubes.shape[1])
+    tubes = np.ascontiguousarray(tubes[v0:v1, u0:u1])
+    luma = np.asarray(luma)[v0:v1, u0:u1]
     k = np.ones((5, 5), np.uint8)
     outline = (cv2.dilate(tubes, k) > 0) & ~(cv2.erode(tubes, k) > 0)
     # The outline's normal: the gradient of the blurred mask.
@@ -66,7 +77,6 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
             return float("nan")
         return float(np.mean(np.abs(gx[v[ok], u[ok]] * nx[ok] + gy[v[ok], u[ok]] * ny[ok])))
 
-    step = max(2, int(round(0.016 * width)))
     shifts = [(a * step, b * step) for a in (-2, -1, 0, 1, 2) for b in (-2, -1, 0, 1, 2)
               if (a, b) != (0, 0)]
     elsewhere = np.nanmedian([across(du, dv) for du, dv in shifts])

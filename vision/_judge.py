@@ -17,6 +17,7 @@ end. Everything else per frame is a few small-window OpenCV operations per camer
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -152,6 +153,7 @@ class Judge:
         # Warnings about the input that do not stop the judging (a camera whose calibration
         # does not match its video), for the caller to report and clear.
         self.warnings: list[str] = []
+        self._frame_checks: list[threading.Thread] = []
         self.last_frame = -1
         self.last_t_s = math.nan
         _linalg.load()
@@ -184,9 +186,16 @@ class Judge:
         return self._process(frames)
 
     def _initialise(self, k: int, frames: list[Frame]) -> None:
-        # Camera k's background, and whether the goal frame is where its calibration says.
+        # Camera k's background, and whether the goal frame is where its calibration says
+        # (beside the judging: 30-90 ms of a 1280x720 image, 10-20 instants at 240 fps).
         self.detectors[k].initialise(frames)
-        warning = frame_mismatch(self.cameras[k], self.goal, self.detectors[k].bg_y)
+        luma = np.array(self.detectors[k].bg_y)  # (the background blends on meanwhile)
+        check = threading.Thread(target=self._check_frame, args=(k, luma), daemon=True)
+        check.start()
+        self._frame_checks.append(check)
+
+    def _check_frame(self, k: int, luma: np.ndarray) -> None:
+        warning = frame_mismatch(self.cameras[k], self.goal, luma)
         if warning is not None:
             self.warnings.append(warning)
 
@@ -261,6 +270,8 @@ class Judge:
             pending, self._buffer = self._buffer, []
             for group in pending:
                 out.extend(self._process(group))
+        for check in self._frame_checks:
+            check.join(timeout=10.0)
         ball = self.tracker.ball
         tracks = ([ball] if ball is not None else []) + list(self.tracker.finished)
         for track in tracks:
