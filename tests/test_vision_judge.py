@@ -223,7 +223,8 @@ def test_cameras_out_of_sync(clips, capsys, tmp_path):
 
 def test_videos_in_the_wrong_order_are_reported(clips, capsys):
     # The goal clip's videos given in the other order: each camera's calibration puts the
-    # goal frame where its video has none. Reported for both, and no goal.
+    # goal frame where its video has none. Warned for each, an error for the rig (exit 4),
+    # and neither a goal nor a no-goal.
     clip = clips["goal"]
     code, out, err = judge(capsys, clip, "--json",
                            videos=[clip / "cam1.mp4", clip / "cam0.mp4"])
@@ -231,7 +232,9 @@ def test_videos_in_the_wrong_order_are_reported(clips, capsys):
     warned = [e["message"] for e in events if e["event"] == "warning"
               and "goal frame is not where the calibration puts it" in e["message"]]
     assert sorted(m.split(":")[0] for m in warned) == ["cam0", "cam1"], warned
-    assert not any(e["event"] == "goal" for e in events)
+    assert code == 4
+    assert "no camera sees the goal frame where the calibration puts it" in one_error(err)
+    assert {e["event"] for e in events} <= {"warning", "uncertain", "summary"}
 
 
 def test_frame_check_tells_a_moved_camera(clips):

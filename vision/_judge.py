@@ -108,6 +108,9 @@ def segments_join(before: list, after: list, radius_m: float) -> bool:
     return length - speed * gap <= 5.0 * sigma + 0.05
 
 
+DISAGREE = "the cameras disagree (out of sync or miscalibrated)"
+
+
 class Judge:
     """Judges a stream of synchronised frames.
 
@@ -154,6 +157,7 @@ class Judge:
         # does not match its video), for the caller to report and clear.
         self.warnings: list[str] = []
         self._frame_checks: list[threading.Thread] = []
+        self._frame_misplaced: dict[int, bool] = {}
         self.last_frame = -1
         self.last_t_s = math.nan
         _linalg.load()
@@ -196,6 +200,7 @@ class Judge:
 
     def _check_frame(self, k: int, luma: np.ndarray) -> None:
         warning = frame_mismatch(self.cameras[k], self.goal, luma)
+        self._frame_misplaced[k] = warning is not None
         if warning is not None:
             self.warnings.append(warning)
 
@@ -375,7 +380,21 @@ class Judge:
         # benchmarks/README.md). Only instants at which two cameras have frames can count:
         # the floor is for a rig that has them at every instant, scaled by the share that do.
         floor = 6.0 * self._pair_fps / self.fps
-        return self.tracker.ray_rejects >= max(floor, int(0.03 * self._pair_fps))
+        return (self.tracker.ray_rejects >= max(floor, int(0.03 * self._pair_fps))
+                or self._frames_misplaced)
+
+    @property
+    def _frames_misplaced(self) -> bool:
+        # No camera of a rig sees the goal frame where its calibration puts it (the videos in
+        # another order than the calibration's cameras; each camera's own calibration
+        # passes the check on every benchmark clip, so two failing is no chance).
+        if len(self.cameras) < 2:
+            return False
+        for check in self._frame_checks:
+            check.join(timeout=10.0)
+        self._frame_checks = [c for c in self._frame_checks if c.is_alive()]
+        return (len(self._frame_misplaced) == len(self.cameras)
+                and all(self._frame_misplaced.values()))
 
     def _emit_goal(self, track: Track, state: _TrackState, fit: SegmentFit,
                    frame: Frame) -> list[Decision]:
@@ -570,6 +589,8 @@ class Judge:
                   and state.deepest_ray_m > -0.15):
                 v = Verdict.UNCERTAIN
                 reason = "one camera's rays to the ball pass through the goal: its depth is unknown"
+            if v is Verdict.NO_GOAL and self._cameras_disagree:
+                v, reason = Verdict.UNCERTAIN, DISAGREE
             decision = Decision(v, t_deep, frame_no, t_now, p[0], p[2], depth, sigma,
                                 track.id, reason, {"model": "raw"})
         else:
@@ -582,9 +603,10 @@ class Judge:
                 # No fit holds up, but the ball was never seen near the goal box.
                 v, reason = Verdict.NO_GOAL, "no fit of its path near the line holds; it was "\
                     f"never seen within {-(depth + 4 * sigma) * 1000:.0f} mm of the goal"
-            if v is Verdict.GOAL and self._cameras_disagree:
-                v = Verdict.UNCERTAIN
-                reason = "the cameras disagree (out of sync or miscalibrated)"
+            if v is not Verdict.UNCERTAIN and self._cameras_disagree:
+                # Not a goal, nor a no-goal: where the cameras see the ball is not where the
+                # calibration says.
+                v, reason = Verdict.UNCERTAIN, DISAGREE
             elif v is Verdict.GOAL and not state.seen_outside:
                 v = Verdict.UNCERTAIN
                 reason = ("the ball was first seen inside the goal: how it got there (over the "
@@ -641,6 +663,10 @@ class Judge:
         detector's errors; a median miss far beyond them over many instants means the
         cameras do not see the same instant or are not where the calibration puts them.
         """
+        if self._frames_misplaced:
+            return ("no camera sees the goal frame where the calibration puts it: the videos "
+                    "are not in the calibration's camera order, or the calibration is not this "
+                    "rig's")
         rejects = self.tracker.ray_rejects
         if self._cameras_disagree:
             return (f"the cameras disagree about the ball's position: at {rejects} instants "
