@@ -18,11 +18,11 @@ from ._camera import Camera
 from ._detect import _frame_tubes
 from ._goal import GoalFrame
 
-# Below this ratio the frame is not where the calibration puts it. Measured on the benchmark's
-# 66 two-camera clips (benchmarks/README.md, "A calibration that does not match its video"):
-# 1.34-6.4 with each camera's own calibration, 0.87-1.93 with the other camera's (most
-# below 1.2, so a swapped rig is mostly, not always, caught: hence a warning, never a
-# change of decision).
+# Below this ratio the frame is not where the calibration puts it. Measured on the
+# benchmark's two-camera clips (benchmarks/README.md, "A calibration that does not match its
+# video"): 1.30-6.4 with each camera's own calibration, 0.77-1.93 with the other camera's
+# (most below 1.2: a swapped rig is mostly, not always, caught). One camera below it is
+# warned about; the judge decides nothing only when every camera of a rig is.
 FRAME_EDGE_RATIO_MIN = 1.2
 
 
