@@ -187,7 +187,7 @@ def _run_render(args: argparse.Namespace) -> int:
     else:
         verdict = "GOAL" if truth["goal"] else "no goal"
         print(f"{scene.name}: {scene.description}")
-        print(f"truth: {verdict}, margin {truth['margin_m'] * 1000:+.1f} mm"
+        print(f"truth: {verdict}, margin {truth['margin_m'] * 1000 + 0.0:+.1f} mm"
               + (f", whole ball over at t = {truth['crossing']['t']:.4f} s, x = "
                  f"{truth['crossing']['x']:+.3f} m, z = {truth['crossing']['z']:.3f} m"
                  if truth["crossing"] else ""))
