@@ -4,8 +4,9 @@ For every kept clip (a directory with ``calib.json`` and one video per camera, a
 ``bench_judge.py --keep`` or ``kickopt render`` write them), each camera's background is built
 as the judge builds it (5 frames 1/60 s apart), and `vision._frame_check.frame_edge_ratio` is
 taken with the camera's own calibration and with every other camera's (the videos given in
-the wrong order). Prints one line per clip and the ranges of both, against
-``FRAME_EDGE_RATIO_MIN``.
+the wrong order). Prints one line per clip, the ranges of both against
+``FRAME_EDGE_RATIO_WARN`` (a camera warned about), and of each rig's better camera against
+``FRAME_EDGE_RATIO_RIG`` (a rig that decides nothing), as given and with its videos swapped.
 
 Rerun: ``.venv/bin/python benchmarks/bench_frame_check.py /tmp/clips/*``
 """
@@ -20,7 +21,7 @@ import numpy as np
 
 from vision import load_calibration
 from vision._detect import BallDetector
-from vision._frame_check import FRAME_EDGE_RATIO_MIN, frame_edge_ratio
+from vision._frame_check import FRAME_EDGE_RATIO_RIG, FRAME_EDGE_RATIO_WARN, frame_edge_ratio
 from vision._goal import GoalFrame
 from vision._video import FileSource
 
@@ -46,32 +47,39 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("clips", type=Path, nargs="+")
     args = ap.parse_args()
-    own, other = [], []
+    own, other, rig_own, rig_swapped = [], [], [], []
     for clip in args.clips:
         calibration = load_calibration(clip / "calib.json")
         goal = GoalFrame.from_calibration(calibration)
         luma = backgrounds(clip, calibration)
         cams = calibration.cameras
-        line = []
+        line, swapped = [], []
         for k, camera in enumerate(cams):
             r = frame_edge_ratio(camera, goal, luma[k])
             own.append(r)
             line.append(f"{camera.name} {r:5.2f}")
             for j, wrong in enumerate(cams):
-                if j != k and (wrong.width, wrong.height) == (camera.width, camera.height):
+                if j != k and wrong.image_size == camera.image_size:
                     r = frame_edge_ratio(wrong, goal, luma[k])
                     other.append(r)
+                    swapped.append(r)
                     line.append(f"{camera.name} as {wrong.name} {r:5.2f}")
+        if len(cams) == 2:
+            rig_own.append(max(own[-2:]))
+            if len(swapped) == 2:
+                rig_swapped.append(max(swapped))
         print(f"{clip.name:32s} " + "  ".join(line), flush=True)
-    own_ok = [r for r in own if math.isfinite(r)]
-    other_ok = [r for r in other if math.isfinite(r)]
-    print(f"own calibration:     {len(own_ok)} cameras, ratio {min(own_ok):.2f}-{max(own_ok):.2f}"
-          f" (median {np.median(own_ok):.2f}), below {FRAME_EDGE_RATIO_MIN}: "
-          f"{sum(r < FRAME_EDGE_RATIO_MIN for r in own_ok)}")
-    if other_ok:
-        print(f"another camera's:    {len(other_ok)} cameras, ratio {min(other_ok):.2f}-"
-              f"{max(other_ok):.2f} (median {np.median(other_ok):.2f}), below "
-              f"{FRAME_EDGE_RATIO_MIN}: {sum(r < FRAME_EDGE_RATIO_MIN for r in other_ok)}")
+
+    def summary(label, values, threshold):
+        ok = [r for r in values if math.isfinite(r)]
+        if ok:
+            print(f"{label:34s} {len(ok):4d}, ratio {min(ok):.2f}-{max(ok):.2f} (median "
+                  f"{np.median(ok):.2f}), below {threshold}: {sum(r < threshold for r in ok)}")
+
+    summary("cameras, own calibration:", own, FRAME_EDGE_RATIO_WARN)
+    summary("cameras, another camera's:", other, FRAME_EDGE_RATIO_WARN)
+    summary("rigs' better camera, as given:", rig_own, FRAME_EDGE_RATIO_RIG)
+    summary("rigs' better camera, swapped:", rig_swapped, FRAME_EDGE_RATIO_RIG)
     return 0
 
 

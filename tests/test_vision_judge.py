@@ -240,7 +240,7 @@ def test_videos_in_the_wrong_order_are_reported(clips, capsys):
 def test_frame_check_tells_a_moved_camera(clips):
     # The check itself, on the goal clip's background: each camera's own calibration passes,
     # the same camera knocked by 4 degrees (about 32 px here) does not.
-    from vision._frame_check import FRAME_EDGE_RATIO_MIN, frame_edge_ratio
+    from vision._frame_check import FRAME_EDGE_RATIO_WARN, frame_edge_ratio
     from vision._goal import GoalFrame
     from vision._video import FileSource
 
@@ -251,13 +251,13 @@ def test_frame_check_tells_a_moved_camera(clips):
         source = FileSource(clip / f"{camera.name}.mp4", camera, k)
         luma = source.next().y
         source.close()
-        assert frame_edge_ratio(camera, goal, luma) > FRAME_EDGE_RATIO_MIN + 0.3
+        assert frame_edge_ratio(camera, goal, luma) > FRAME_EDGE_RATIO_WARN + 0.3
         # Knocked: turned 4 degrees about its centre, half pan, half tilt: X_c' = P (R X + t).
         a = np.radians(4.0) / np.sqrt(2.0)
         pan = cv2.Rodrigues(np.array([a, a, 0.0]))[0]
         turned = replace(camera, rvec=cv2.Rodrigues(pan @ camera.R)[0].ravel(),
                          tvec=pan @ camera.tvec)
-        assert frame_edge_ratio(turned, goal, luma) < FRAME_EDGE_RATIO_MIN
+        assert frame_edge_ratio(turned, goal, luma) < FRAME_EDGE_RATIO_WARN
 
 
 def _goal(capsys, clip, calibration=None):

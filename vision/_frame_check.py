@@ -18,12 +18,13 @@ from ._camera import Camera
 from ._detect import _frame_tubes
 from ._goal import GoalFrame
 
-# Below this ratio the frame is not where the calibration puts it. Measured on the
-# benchmark's two-camera clips (benchmarks/README.md, "A calibration that does not match its
-# video"): 1.30-6.4 with each camera's own calibration, 0.77-1.93 with the other camera's
-# (most below 1.2: a swapped rig is mostly, not always, caught). One camera below it is
-# warned about; the judge decides nothing only when every camera of a rig is.
-FRAME_EDGE_RATIO_MIN = 1.2
+# Measured on the benchmark's 88 two-camera and 18 one-camera clips (benchmarks/README.md,
+# "A calibration that does not match its video"): a camera with its own calibration 1.19-6.4
+# (none of 194 below 1.15), with another camera's of the same rig 0.75-1.93 (162 of 176
+# below 1.15); the better camera of a rig 2.05 or more with its own calibrations, below 1.2
+# in 81 of 88 rigs with the videos swapped.
+FRAME_EDGE_RATIO_WARN = 1.15  # below: the camera is warned about
+FRAME_EDGE_RATIO_RIG = 1.2  # no camera of a rig at or above: the rig is not the calibration's
 
 
 def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float:
@@ -86,13 +87,12 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
     return here / max(elsewhere, 1e-6)
 
 
-def frame_mismatch(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> str | None:
-    """A one-line warning when the goal frame is not where the camera's calibration puts it,
-    else None (see `frame_edge_ratio`)."""
-    ratio = frame_edge_ratio(camera, goal, luma)
-    if not np.isfinite(ratio) or ratio >= FRAME_EDGE_RATIO_MIN:
+def frame_mismatch(camera: Camera, ratio: float) -> str | None:
+    """A one-line warning when the goal frame is not where the camera's calibration puts it
+    (`frame_edge_ratio` below `FRAME_EDGE_RATIO_WARN`), else None."""
+    if not np.isfinite(ratio) or ratio >= FRAME_EDGE_RATIO_WARN:
         return None
     return (f"{camera.name}: the goal frame is not where the calibration puts it (the image "
             f"changes {ratio:.2f} times as much across the posts' and bar's outline as "
-            f"elsewhere; {FRAME_EDGE_RATIO_MIN} or more where they match): check that the "
+            f"elsewhere; {FRAME_EDGE_RATIO_WARN} or more where they match): check that the "
             f"videos are in the calibration's camera order and that the camera has not moved")

@@ -44,7 +44,7 @@ from ._decision import (
     verdict,
 )
 from ._detect import BallDetector
-from ._frame_check import frame_mismatch
+from ._frame_check import FRAME_EDGE_RATIO_RIG, frame_edge_ratio, frame_mismatch
 from ._goal import GoalFrame
 from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
 from ._video import Frame, instant_rate
@@ -157,7 +157,7 @@ class Judge:
         # does not match its video), for the caller to report and clear.
         self.warnings: list[str] = []
         self._frame_checks: list[threading.Thread] = []
-        self._frame_misplaced: dict[int, bool] = {}
+        self._frame_ratios: dict[int, float] = {}
         self.last_frame = -1
         self.last_t_s = math.nan
         _linalg.load()
@@ -199,8 +199,9 @@ class Judge:
         self._frame_checks.append(check)
 
     def _check_frame(self, k: int, luma: np.ndarray) -> None:
-        warning = frame_mismatch(self.cameras[k], self.goal, luma)
-        self._frame_misplaced[k] = warning is not None
+        ratio = frame_edge_ratio(self.cameras[k], self.goal, luma)
+        self._frame_ratios[k] = ratio
+        warning = frame_mismatch(self.cameras[k], ratio)
         if warning is not None:
             self.warnings.append(warning)
 
@@ -386,15 +387,15 @@ class Judge:
     @property
     def _frames_misplaced(self) -> bool:
         # No camera of a rig sees the goal frame where its calibration puts it (the videos in
-        # another order than the calibration's cameras; each camera's own calibration
-        # passes the check on every benchmark clip, so two failing is no chance).
+        # another order than the calibration's cameras): never so on the benchmark's clips,
+        # where the better camera of a rig reads 2.05 or more.
         if len(self.cameras) < 2:
             return False
         for check in self._frame_checks:
             check.join(timeout=10.0)
         self._frame_checks = [c for c in self._frame_checks if c.is_alive()]
-        return (len(self._frame_misplaced) == len(self.cameras)
-                and all(self._frame_misplaced.values()))
+        return (len(self._frame_ratios) == len(self.cameras)
+                and all(r < FRAME_EDGE_RATIO_RIG for r in self._frame_ratios.values()))
 
     def _emit_goal(self, track: Track, state: _TrackState, fit: SegmentFit,
                    frame: Frame) -> list[Decision]:
