@@ -558,3 +558,62 @@ def test_one_camera_fits_a_ball_at_rest_whose_blob_reads_large_on_the_ground():
     assert fit.rolling and fit.at_rest and np.isfinite(fit.margin_sigma_m)
     assert abs(fit.margin_m - 0.01) < 0.005
     assert abs(fit.margin_m - 0.01) < 3 * fit.margin_sigma_m
+
+
+def _partly_seen_clearance(part_bias_share=None, monkeypatch=None):
+    # A ball rolling over the line, cleared 6 cm past it (the contact ends the segment): the
+    # camera along the line loses it 0.4 m short (a dim ball over the white line), and the
+    # oblique one sees a part of it, 0.6 of its radius, its centre 0.3 radii off towards the
+    # field in every frame (the stress-240 clearance: benchmarks/README.md).
+    from types import SimpleNamespace
+
+    import vision._fit as fit_module
+    from vision import Blob
+    from vision._reconstruct import Point3
+    from vision._track import Observation
+
+    if part_bias_share is not None:
+        monkeypatch.setattr(fit_module, "PART_BIAS_SHARE", part_bias_share)
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    model = RollingBall(rolling_resistance=0.1)
+    from kickopt._integrate import RK4
+
+    y0 = np.array([0.2, -1.4, 0.11, 0.0, 3.0, 0.0, -3.0 / 0.11, 0.0, 0.0])
+    _, ys, _ = integrate_samples(model, y0, -1e9, RK4(step_s=1e-3, t_max_s=1.0))
+    ys = np.vstack([y0, np.asarray(ys)])
+    ts = np.arange(len(ys)) * 1e-3
+    t_clear = float(np.interp(0.11 + 0.06, ys[:, 1], ts))
+    rng = np.random.default_rng(11)
+    window = []
+    for i, t in enumerate(np.arange(t_clear - 0.3, t_clear, 1 / FPS)):
+        p = np.array([np.interp(t, ts, ys[:, j]) for j in range(3)])
+        blobs = {}
+        for k, cam in enumerate(cams):
+            if k == 0 and p[1] > -0.4:
+                continue
+            r = cam.focal_px * 0.11 / float(p @ cam.R[2] + cam.tvec[2])
+            uv = project(cam, p[None])[0] + rng.normal(0.0, 0.3, 2)
+            part = 1.0
+            if k == 1:
+                toward = project(cam, (p - [0.0, 0.1, 0.0])[None])[0] - project(cam, p[None])[0]
+                uv = uv + 0.3 * r * toward / np.linalg.norm(toward)
+                part = 0.6
+            blobs[k] = Blob(uv[0], uv[1], part * r, 0.0, 0.0, np.pi * (part * r) ** 2, 1.0,
+                            60.0, False, False, 0.6 if k == 0 else 1.5, edge_fit=True)
+        point = Point3(t, p, np.eye(3) * 1e-4, tuple(blobs))
+        window.append(Observation(t, i, blobs, {k: t for k in blobs}, point))
+    track = SimpleNamespace(id=1, segment_points=lambda k: window)
+    return fitter.fit(track, 0, closed=True)
+
+
+def test_a_part_of_the_ball_seen_the_same_way_in_every_frame_widens_the_margin(monkeypatch):
+    # Its centre's bias (the same in every frame: no number of frames averages it out) is a
+    # share of the part it misses; without that share the stated margin does not hold.
+    fit = _partly_seen_clearance()
+    err = fit.margin_m - 0.06
+    assert err < -0.02  # centimetres short: the oblique camera's depth is its centre
+    assert abs(err) < 3.0 * fit.margin_sigma_m
+    shading_only = _partly_seen_clearance(0.0, monkeypatch)
+    assert shading_only.margin_m == pytest.approx(fit.margin_m, abs=1e-6)
+    assert abs(err) > 3.0 * shading_only.margin_sigma_m

@@ -29,6 +29,7 @@ from ._fit import (
     CameraStack,
     FitResult,
     TrackFitter,
+    centre_bias_px,
     fit_segment,
     initial_theta,
     pad_observations,
@@ -226,7 +227,7 @@ class SegmentFitter:
         if end_knot is not None and not (t_last <= end_knot[0] <= t_ref + self.window_s
                                          + 0.5 * self.extra_s):
             end_knot = None
-        cams, ts, uv, sig, rad, sig_rad = [], [], [], [], [], []
+        cams, ts, uv, sig, rad, sig_rad, whole = [], [], [], [], [], [], []
         for o in window:
             for k, b in o.blobs.items():
                 cams.append(k)
@@ -234,6 +235,11 @@ class SegmentFitter:
                 uv.append((b.u, b.v))
                 sig.append(max(b.sigma_px, 0.25))
                 rad.append(b.radius_px)
+                # The ball's radius at the point the tracker placed it (a blob smaller than
+                # that is a part of it: its centre's bias, see centre_bias_px).
+                cam = self.cameras[k]
+                depth = float(cam.R[2] @ o.point.position_m + cam.tvec[2])
+                whole.append(cam.focal_px * self.goal.ball_radius_m / max(depth, 0.1))
                 # The blob radius gives the depth, loosely: shading, blur and compression
                 # bias it by 10-25 % and scatter it by 15 % (benchmarks/README.md); gravity (in
                 # the air) and the ground (rolling) add to it.
@@ -246,7 +252,8 @@ class SegmentFitter:
                                 knot=None if knot is None else
                                 (knot[0] - t_ref, knot[1], knot[2]),
                                 end_knot=None if end_knot is None else
-                                (end_knot[0] - t_ref, end_knot[1], end_knot[2]))
+                                (end_knot[0] - t_ref, end_knot[1], end_knot[2]),
+                                bias_px=centre_bias_px(rad, whole))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]

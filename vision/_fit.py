@@ -54,6 +54,27 @@ HUBER_DELTA = 3.0
 # RMS) to the covariance; no number of frames averages a bias out. (Shading scales with the
 # ball's image, so the bias with its radius.)
 CENTRE_BIAS_RADII = 0.036
+# A blob that is a part of the ball (the rest shaded into grass of its colour, dark panels,
+# the white line behind it, a macroblock of compression attached) has its centre off by a
+# share of the part it misses, the same way frame after frame (the light, the line and the
+# view change slowly): on the stress-240 clips each camera's median offset over a segment
+# is 0.2-1.0 of the blobs' median deficit (1 - radius / true radius), 0.6 over all
+# (benchmarks/README.md, "The stress clearance"). Per image axis, a share
+# ``PART_BIAS_SHARE`` of the deficit below ``WHOLE_BLOB_RATIO`` of the ball's radius (the
+# radius a whole ball's blob reads: the threshold eats its blurred rim, 0.89 median on the
+# 2cam-240 plan).
+PART_BIAS_SHARE = 0.75
+WHOLE_BLOB_RATIO = 0.9
+
+
+def centre_bias_px(radius_px, expected_radius_px):
+    """A blob centre's bias (1 sigma per image axis, px) from its radius and the ball's.
+
+    :data:`CENTRE_BIAS_RADII` of its radius (shading), or for a part of the ball
+    :data:`PART_BIAS_SHARE` of what it misses of a whole ball's blob, the larger."""
+    r = np.asarray(radius_px, float)
+    missing = WHOLE_BLOB_RATIO * np.asarray(expected_radius_px, float) - r
+    return np.maximum(CENTRE_BIAS_RADII * r, PART_BIAS_SHARE * missing)
 
 
 class CameraStack(NamedTuple):
@@ -91,6 +112,8 @@ class Observations(NamedTuple):
         knot_m: ``(2, 3)`` where the ball was then, by the neighbouring segments' fits, m.
         knot_whiten: ``(2, 3, 3)`` the inverses of the Cholesky factors of their covariances
             (zero: no knot), 1/m.
+        bias_px: each centre's bias, the same in every frame of its camera (1 sigma per
+            image axis), px: :data:`CENTRE_BIAS_RADII` of its radius unless given.
     """
 
     camera: Int[Array, " M"]
@@ -104,6 +127,7 @@ class Observations(NamedTuple):
     knot_t_s: Float[Array, " 2"]
     knot_m: Float[Array, "2 3"]
     knot_whiten: Float[Array, "2 3 3"]
+    bias_px: Float[Array, " M"]
 
 
 class FitResult(NamedTuple):
@@ -122,8 +146,8 @@ class FitResult(NamedTuple):
         grid_jacobian: ``(N+1, 9, 9)`` d(state)/d(theta) on the grid.
         residuals: ``(M, 3)`` normalised residuals (u, v, radius) of each observation.
         bias_covariance: the unknowns' covariance from a constant offset of each camera's
-            centres (:data:`CENTRE_BIAS_RADII` of its radius per image axis), which no
-            number of frames averages out; not in ``covariance``.
+            centres (``Observations.bias_px`` per image axis), which no number of frames
+            averages out; not in ``covariance``.
     """
 
     theta: Float[Array, " 9"]
@@ -373,10 +397,10 @@ class TrackFitter(eqx.Module):
 def _bias_covariance(info_inv, jr, w, cams: CameraStack, obs: Observations):
     """The unknowns' covariance from one constant offset per camera and image axis.
 
-    An offset of camera ``c``'s centres along axis ``a`` by ``b`` radii moves each of its
-    whitened residuals by ``sqrt(w) b radius / sigma``; the least-squares solution moves by
-    ``-(J^T J + P)^-1 J^T`` times that. The offsets (two per camera) are independent, each
-    of :data:`CENTRE_BIAS_RADII`.
+    An offset of camera ``c``'s centres along axis ``a`` by ``b`` standard deviations of
+    their bias moves each of its whitened residuals by ``sqrt(w) b bias_px / sigma``; the
+    least-squares solution moves by ``-(J^T J + P)^-1 J^T`` times that. The offsets (two
+    per camera) are independent, each of one standard deviation.
 
     Arguments:
         info_inv: the inverse of the information ``J^T W J + P``.
@@ -388,12 +412,12 @@ def _bias_covariance(info_inv, jr, w, cams: CameraStack, obs: Observations):
     n_cams = cams.rotation.shape[0]
     m = obs.mask.shape[0]
     mine = (obs.camera[:, None] == jnp.arange(n_cams)[None, :]) & obs.mask[:, None]
-    per = jnp.where(mine, (obs.radius_px / obs.sigma_px)[:, None], 0.0)  # (M, C)
+    per = jnp.where(mine, (obs.bias_px / obs.sigma_px)[:, None], 0.0)  # (M, C)
     eye2 = jnp.eye(3)[:, :2]  # residual axis (u, v, radius) -> offset axis (u, v)
     shift = per[:, None, :, None] * eye2[None, :, None, :]  # (M, 3, C, 2)
     shift = shift.reshape(3 * m, 2 * n_cams) * jnp.sqrt(w).reshape(-1, 1)
     g = info_inv @ (jr.T @ shift)
-    return CENTRE_BIAS_RADII**2 * (g @ g.T)
+    return g @ g.T
 
 
 _fit_jit = eqx.filter_jit(lambda fitter, theta0, aero, cams, obs:
@@ -421,16 +445,20 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                      size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS,
-                     knot=None, end_knot=None) -> Observations:
+                     knot=None, end_knot=None, bias_px=None) -> Observations:
     """Observations padded (or cut, keeping the latest) to ``size``.
 
     ``knot``, ``end_knot``: ``(t_s, position_m, covariance_m2)`` of the contacts that began
-    and ended the segment (times from the reference time, as ``t_s``), or None."""
+    and ended the segment (times from the reference time, as ``t_s``), or None.
+    ``bias_px``: each centre's bias (see :class:`Observations`), or None."""
     n = len(t_s)
+    if bias_px is None:
+        bias_px = CENTRE_BIAS_RADII * np.asarray(radius_px, float)
     if n > size:
         sl = slice(n - size, n)
         camera, t_s, uv_px, sigma_px = camera[sl], t_s[sl], uv_px[sl], sigma_px[sl]
         radius_px, sigma_radius_px = radius_px[sl], sigma_radius_px[sl]
+        bias_px = np.asarray(bias_px)[sl]
         n = size
     pad = size - n
 
@@ -449,4 +477,4 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                         put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
                         put(p(sigma_radius_px, math.inf)), put(mask),
                         put(np.asarray(spin_prior_radps, float)), put(np.asarray(knot_t)),
-                        put(knot_p), put(whiten))
+                        put(knot_p), put(whiten), put(p(bias_px, 0.0)))
