@@ -63,7 +63,7 @@ CENTRE_BIAS_RADII = 0.036
 # ``PART_BIAS_SHARE`` of the deficit below ``WHOLE_BLOB_RATIO`` of the ball's radius (the
 # radius a whole ball's blob reads: the threshold eats its blurred rim, 0.89 median on the
 # 2cam-240 plan).
-PART_BIAS_SHARE = 0.75
+PART_BIAS_SHARE = 0.4
 WHOLE_BLOB_RATIO = 0.9
 
 
