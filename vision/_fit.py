@@ -55,15 +55,16 @@ HUBER_DELTA = 3.0
 # ball's image, so the bias with its radius.)
 CENTRE_BIAS_RADII = 0.036
 # A blob that is a part of the ball (the rest shaded into grass of its colour, dark panels,
-# the white line behind it, a macroblock of compression attached) has its centre off by a
-# share of the part it misses, the same way frame after frame (the light, the line and the
-# view change slowly): on the stress-240 clips each camera's median offset over a segment
-# is 0.2-1.0 of the blobs' median deficit (1 - radius / true radius), 0.6 over all
-# (benchmarks/README.md, "The stress clearance"). Per image axis, a share
-# ``PART_BIAS_SHARE`` of the deficit below ``WHOLE_BLOB_RATIO`` of the ball's radius (the
-# radius a whole ball's blob reads: the threshold eats its blurred rim, 0.89 median on the
-# 2cam-240 plan).
-PART_BIAS_SHARE = 0.4
+# the white line behind it, a block of compression attached) has its centre off by a share
+# of the part it misses, the same way frame after frame (the light, the line and the view
+# change slowly): on the 16 stress-look clips each camera's median offset over a segment is
+# 0.1-1.0 of the blobs' median deficit (1 - radius / true radius). Per image axis, a share
+# ``PART_BIAS_SHARE`` of the deficit below ``WHOLE_BLOB_RATIO`` of the ball's radius (what a
+# whole ball's blob reads: the threshold eats its blurred rim, 0.89 median on the 2cam-240
+# plan). The share is the low end of that range: 0.4 leaves the line rig's clearance from
+# 3 cm short, its estimate right, `uncertain`, and 0.5 the stress stop 5 cm over
+# (benchmarks/README.md, "Partly seen balls").
+PART_BIAS_SHARE = 0.3
 WHOLE_BLOB_RATIO = 0.9
 
 
