@@ -57,13 +57,14 @@ CENTRE_BIAS_RADII = 0.036
 # A blob that is a part of the ball (the rest shaded into grass of its colour, dark panels,
 # the white line behind it, a block of compression attached) has its centre off by a share
 # of the part it misses, the same way frame after frame (the light, the line and the view
-# change slowly): on the 16 stress-look clips each camera's median offset over a segment is
-# 0.1-1.0 of the blobs' median deficit (1 - radius / true radius). Per image axis, a share
+# change slowly): on 9 clips of the stress looks, the 61 camera-segments whose blobs miss
+# 0.1 of the radius or more are off by a median 0.51 of the blobs' median deficit
+# (1 - radius / true radius), 10-90 %: 0.15-0.94. Per image axis, a share
 # ``PART_BIAS_SHARE`` of the deficit below ``WHOLE_BLOB_RATIO`` of the ball's radius (what a
 # whole ball's blob reads: the threshold eats its blurred rim, 0.89 median on the 2cam-240
-# plan). The share is the low end of that range: 0.4 leaves the line rig's clearance from
-# 3 cm short, its estimate right, `uncertain`, and 0.5 the stress stop 5 cm over
-# (benchmarks/README.md, "Partly seen balls").
+# plan). The share is below the median offset: 0.4 already leaves the line rig's clearance
+# from 3 cm short, its estimate right, `uncertain`, and 0.5 the stress stop 5 cm over; what
+# 0.3 leaves uncovered is measured in benchmarks/README.md ("Partly seen balls").
 PART_BIAS_SHARE = 0.3
 WHOLE_BLOB_RATIO = 0.9
 
