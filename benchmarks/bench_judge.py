@@ -18,8 +18,10 @@ each scene's seed), judges each clip with ``vision.Judge`` exactly as ``kickopt 
 Groups: ``2cam-240`` (two 1280x720 cameras at 240 fps: shots at 5-35 m/s, side netting,
 post, bar, lobs, stopped and cleared near the line, decoys in some), ``stress-240`` (the same
 rig with looks beyond the renderer's random ranges: low sun, dim drifting light, the whole
-frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps) and
-``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal).
+frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps),
+``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal) and
+``looks-240`` (the 2cam-240 rig under looks beyond the random ranges the other way: hard
+midday sun, overcast, a dry pitch with an orange ball, a yellow ball on dark grass).
 
 ``--mixed 240,120`` judges a handful of the ``2cam-240`` kicks (shots, post, bar, stopped,
 cleared) twice: as rendered at 240 + 240 and with the cameras at the given rates (group
@@ -104,7 +106,38 @@ def plan(quick: bool):
     for k, (dist, _, speed, _) in enumerate(SEED_KICKS):
         out.append((("seed-30fps", "seed-kick", 1000 + k,
                      dict(speed_mps=speed, distance_m=dist, **seed_cam), False), k % 3 == 0))
+    # Looks beyond the random ranges the other way from stress-240: hard midday sun over a
+    # dark ambient, overcast (no sun, no shadows), a dry pale pitch with a plain orange ball,
+    # a yellow panelled ball on dark grass with a long exposure.
+    families = [("shot", dict(speed_mps=16.0)), ("stopped", dict(margin_m=0.04)),
+                ("stopped", dict(margin_m=-0.04)), ("post", {}), ("cleared", dict(margin_m=0.05))]
+    for j, look in enumerate(OTHER_LOOKS):
+        for k, (fam, kw) in enumerate(families):
+            seed = 1300 + 5 * j + k
+            out.append((("looks-240", fam, seed, dict(look=look, **kw, **two), False),
+                        k == 0))
     return [entry for entry, in_quick in out if in_quick or not quick]
+
+
+def _sun(elevation_deg: float, azimuth: float) -> tuple[float, float, float]:
+    e = math.radians(elevation_deg)
+    return (math.cos(e) * math.cos(azimuth), math.cos(e) * math.sin(azimuth), math.sin(e))
+
+
+# The looks of group looks-240: each a change of the scene's random look (the rng: the seed's).
+OTHER_LOOKS = {
+    "bright": lambda look, rng: dataclasses.replace(
+        look, sun_direction=_sun(70.0, rng.uniform(0, 6.28)), sun_rgb=(1.0, 0.97, 0.9),
+        ambient_rgb=(0.12, 0.13, 0.15), exposure_s=1 / 4000, noise_dn=1.0, shadows=True),
+    "overcast": lambda look, rng: dataclasses.replace(
+        look, sun_rgb=(0.05, 0.05, 0.05), ambient_rgb=(0.7, 0.72, 0.75), shadows=False),
+    "dry": lambda look, rng: dataclasses.replace(
+        look, grass_rgb=((0.35, 0.33, 0.18), (0.38, 0.36, 0.2)), ball_texture="plain",
+        ball_rgb=((0.95, 0.55, 0.10), (0.95, 0.55, 0.10))),
+    "yellow": lambda look, rng: dataclasses.replace(
+        look, grass_rgb=((0.05, 0.2, 0.04), (0.07, 0.28, 0.05)), ball_texture="panels",
+        ball_rgb=((0.95, 0.85, 0.15), (0.10, 0.15, 0.55)), exposure_s=1 / 300),
+}
 
 
 # The kicks of ``--mixed``: (family, seed) of 2cam-240 entries of the plan.
@@ -146,6 +179,11 @@ def build(family, seed, kwargs, decoys, rig="line"):
             return make_scene("stopped", seed=seed, margin_m=0.6, speed_mps=speed,
                               keeper=False, **kw)
     kw = dict(kwargs)
+    look = kw.pop("look", None)
+    if look is not None:
+        scene = make_scene(family, seed=seed, decoys=decoys, **kw)
+        changed = OTHER_LOOKS[look](scene.look, np.random.default_rng(seed))
+        return dataclasses.replace(scene, name=f"{scene.name}+{look}", look=changed)
     if kw.pop("stress", False):
         scene = make_scene(family, seed=seed, decoys=decoys, **kw)
         rng = np.random.default_rng(seed + 7)
