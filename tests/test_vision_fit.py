@@ -617,3 +617,27 @@ def test_a_part_of_the_ball_seen_the_same_way_in_every_frame_widens_the_margin(m
     shading_only = _partly_seen_clearance(0.0, monkeypatch)
     assert shading_only.margin_m == pytest.approx(fit.margin_m, abs=1e-6)
     assert abs(err) > 3.0 * shading_only.margin_sigma_m
+
+
+def test_a_closed_segment_followed_to_its_contact_stops_at_the_ground():
+    # A ball dropping at 15 m/s behind the line, its segment closed by the bounce: its last
+    # observation a millisecond before the ground, the path followed half a frame on (to the
+    # contact) would run 30 mm into the ground at 120 frames/s, and a path through the ground
+    # decides nothing. Followed to where it meets the ground, it is the ball's.
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    y0 = np.array([0.4, 0.05, 1.5, 0.6, 3.0, -15.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=0.12)
+    t_ground = float(path.t_s[np.argmax(path.position_m[:, 2] <= GOAL.ball_radius_m + 1e-4)])
+    times = (t_ground - 0.001) - np.arange(0.0, t_ground - 0.002, 1 / FPS)[::-1]
+    obs = _observe(path, cams, times, 0.3, np.random.default_rng(2), fitter.max_obs)
+    p0, v0 = path.state_at(times[0])
+    r = _fit(fitter.air, initial_theta(False, p0, v0), cams, obs)
+    span = times[-1] - times[0]
+    fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, span + 0.5 / FPS, span,
+                 np.full(2 * len(times), 0.3))
+    # (The margin to the bounce: the deepest the centre got before it.)
+    before = path.t_s <= t_ground
+    deepest = float(np.max(GOAL.box_depth_m(path.position_m[before])))
+    assert np.isfinite(fit.margin_sigma_m)
+    assert abs(fit.margin_m - deepest) < 4 * fit.margin_sigma_m + 0.002
