@@ -419,6 +419,14 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
            sigma_px: np.ndarray, reach_s: float = 0.0) -> SegmentFit:
     """Read the margin and the crossing off a fitted segment (see the module docstring)."""
     cov = r.covariance
+    if t_end > t_last_obs:
+        # Followed past its last observation to the contact that ended it, the path stops
+        # where it meets the ground, if it does sooner: that is the contact (a ball dropping
+        # at 15 m/s is 30 mm lower half a frame at 240 frames/s on).
+        t_past = np.linspace(t_last_obs, t_end, 9)
+        low = np.nonzero(_interp(r, t_past)[0][:, 2] < goal.ball_radius_m)[0]
+        if len(low) and low[0] > 0:
+            t_end = float(t_past[low[0]])
     span = max(t_end - t_first, 1e-6)
     n = max(int(span / (r.grid_t_s[1] - r.grid_t_s[0]) * 8), 16)
     t = np.linspace(t_first, t_end, n + 1)
