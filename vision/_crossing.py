@@ -41,6 +41,9 @@ from ._track import Track, at_rest, ends_at_rest, kinematic_fit, kinematic_fit_f
 
 # What the fit's covariance does not contain: calibration and detector biases, m.
 SYSTEMATIC_SIGMA_M = 0.002
+# How far a fitted path may dip below the ground plane of the ball's centre and still be the
+# ball's, m (deeper, it decides nothing).
+GROUND_DIP_M = 0.03
 # Unmodelled acceleration when the path is followed beyond its observations, m/s^2.
 MODEL_ACCEL_SIGMA_MPS2 = 3.0
 # One camera's depth-scale error (1 sigma): the measured/true radius of the followed ball
@@ -421,12 +424,13 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     cov = r.covariance
     if t_end > t_last_obs:
         # Followed past its last observation to the contact that ended it, the path stops
-        # where it meets the ground, if it does sooner: that is the contact (a ball dropping
-        # at 15 m/s is 30 mm lower half a frame at 240 frames/s on).
-        t_past = np.linspace(t_last_obs, t_end, 9)
-        low = np.nonzero(_interp(r, t_past)[0][:, 2] < goal.ball_radius_m)[0]
-        if len(low) and low[0] > 0:
-            t_end = float(t_past[low[0]])
+        # where it meets the ground, if it runs into it (a ball dropping at 15 m/s is 30 mm
+        # lower half a frame at 240 frames/s on); a path that only grazes the ground plane
+        # (a ball rolling or bouncing low, within the tolerance below) goes on to the end.
+        t_past = np.linspace(t_last_obs, t_end, 17)
+        z = _interp(r, t_past)[0][:, 2]
+        if np.any(z < goal.ball_radius_m - GROUND_DIP_M) and z[0] >= goal.ball_radius_m:
+            t_end = float(t_past[np.argmax(z < goal.ball_radius_m)])
     span = max(t_end - t_first, 1e-6)
     n = max(int(span / (r.grid_t_s[1] - r.grid_t_s[0]) * 8), 16)
     t = np.linspace(t_first, t_end, n + 1)
@@ -449,7 +453,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     n_obs = len(sigma_px)
     rms_all = float(np.sqrt(np.mean((r.residuals[:n_obs, :2] * sigma_px[:, None]) ** 2))) \
         if n_obs else 0.0
-    if dip > 0.03 or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
+    if dip > GROUND_DIP_M or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
         margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
     through_mouth = True
