@@ -604,7 +604,7 @@ class Judge:
                 # No fit holds up, but the ball was never seen near the goal box.
                 v, reason = Verdict.NO_GOAL, "no fit of its path near the line holds; it was "\
                     f"never seen within {-(depth + 4 * sigma) * 1000:.0f} mm of the goal"
-            if v is not Verdict.UNCERTAIN and self._cameras_disagree:
+            if self._cameras_disagree:
                 # Not a goal, nor a no-goal: where the cameras see the ball is not where the
                 # calibration says.
                 v, reason = Verdict.UNCERTAIN, DISAGREE
@@ -612,6 +612,9 @@ class Judge:
                 v = Verdict.UNCERTAIN
                 reason = ("the ball was first seen inside the goal: how it got there (over the "
                           "line, or round the frame) was not seen")
+            elif v is Verdict.UNCERTAIN and not math.isfinite(fit.margin_sigma_m):
+                reason = (f"no fit of its path near the line holds (margin "
+                          f"{fit.margin_m * 1000:+.0f} mm, its error unbounded)")
             elif v is Verdict.UNCERTAIN:
                 reason = (f"margin {fit.margin_m * 1000:+.0f} mm within "
                           f"{3 * fit.margin_sigma_m * 1000:.0f} mm (3 sigma) of the line")
