@@ -103,20 +103,22 @@ class Blob:
     edge_fit: bool = False
 
 
-def _frame_mask(camera: Camera, goal: GoalFrame) -> np.ndarray:
+def _frame_mask(tubes: np.ndarray) -> np.ndarray:
     # Pixels showing a post or the bar (dilated): a ball touching them may be partly hidden.
-    return cv2.dilate(_frame_tubes(camera, goal), np.ones((5, 5), np.uint8))
+    return cv2.dilate(tubes, np.ones((5, 5), np.uint8))
 
 
-def _frame_outline(camera: Camera, goal: GoalFrame) -> np.ndarray:
+def _frame_outline(tubes: np.ndarray) -> np.ndarray:
     """The pixels within 2 px of the outline of the posts' and the bar's image.
 
     The frame is part of the background: where it hides the ball (a nearer post) or has the
     ball's colour (a white post behind a white ball), the ball's blob ends at the frame's
     outline, and that end passes the detector's edge test (ball inside, background outside)
     without being the ball's edge. A ball seen whole in front of a post crosses this band at
-    two places only."""
-    tubes = _frame_tubes(camera, goal)
+    two places only.
+
+    Arguments:
+        tubes: the posts' and the bar's image (`_frame_tubes`), or a part of it."""
     k = np.ones((5, 5), np.uint8)
     return cv2.subtract(cv2.dilate(tubes, k), cv2.erode(tubes, k))
 
@@ -185,8 +187,9 @@ class BallDetector:
         self.r_min, self.r_max = radius_range_px(camera, goal)
         # Search scale: the smallest ball stays at least 2 px in radius.
         self.scale = int(max(1, min(8, 2 ** math.floor(math.log2(max(self.r_min / 2.0, 1.0))))))
-        self.frame_mask = _frame_mask(camera, goal)
-        self.frame_outline = _frame_outline(camera, goal)
+        self.frame_tubes = _frame_tubes(camera, goal)
+        self.frame_mask = _frame_mask(self.frame_tubes)
+        self.frame_outline = _frame_outline(self.frame_tubes)
         self.noise_dn = 2.0
         self.threshold = 14.0
         self.chroma_threshold = CHROMA_T

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from ._camera import Camera
-from ._detect import _frame_tubes
+from ._detect import _frame_outline, _frame_tubes
 from ._goal import GoalFrame
 
 # Measured on the benchmark's 88 two-camera and 18 one-camera clips (benchmarks/README.md,
@@ -27,7 +27,8 @@ FRAME_EDGE_RATIO_WARN = 1.15  # below: the camera is warned about
 FRAME_EDGE_RATIO_RIG = 1.2  # no camera of a rig at or above: the rig is not the calibration's
 
 
-def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float:
+def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray,
+                     tubes: np.ndarray | None = None) -> float:
     """How much more the image changes across the goal frame's projected outline than across
     the same outline moved elsewhere.
 
@@ -35,6 +36,8 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
         camera: the calibrated camera.
         goal: the goal frame (posts and bar).
         luma: the camera's background luma, ``(height, width)``, without the ball.
+        tubes: the posts' and bar's image where the calibration puts them (a detector's
+            ``frame_tubes``); None: drawn here.
 
     Returns:
         The mean luma gradient along the outline's normal on the outline, over its median at
@@ -42,7 +45,8 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
         frame is not there, 1.3-6 where it is); nan where less than 40 pixels of the
         outline are in the image.
     """
-    tubes = _frame_tubes(camera, goal)
+    if tubes is None:
+        tubes = _frame_tubes(camera, goal)
     rows, cols = np.nonzero(tubes.any(axis=1))[0], np.nonzero(tubes.any(axis=0))[0]
     if len(rows) == 0:
         return float("nan")
@@ -54,8 +58,7 @@ def frame_edge_ratio(camera: Camera, goal: GoalFrame, luma: np.ndarray) -> float
     u0, u1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, tubes.shape[1])
     tubes = np.ascontiguousarray(tubes[v0:v1, u0:u1])
     luma = np.asarray(luma)[v0:v1, u0:u1]
-    k = np.ones((5, 5), np.uint8)
-    outline = (cv2.dilate(tubes, k) > 0) & ~(cv2.erode(tubes, k) > 0)
+    outline = _frame_outline(tubes) > 0
     # The outline's normal: the gradient of the blurred mask.
     mask = cv2.GaussianBlur(tubes.astype(np.float32), (7, 7), 0)
     mx, my = cv2.Sobel(mask, cv2.CV_32F, 1, 0), cv2.Sobel(mask, cv2.CV_32F, 0, 1)

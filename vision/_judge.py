@@ -198,8 +198,14 @@ class Judge:
         check.start()
         self._frame_checks.append(check)
 
+    def _join_frame_checks(self) -> None:
+        for check in self._frame_checks:
+            check.join(timeout=10.0)
+        self._frame_checks = [c for c in self._frame_checks if c.is_alive()]
+
     def _check_frame(self, k: int, luma: np.ndarray) -> None:
-        ratio = frame_edge_ratio(self.cameras[k], self.goal, luma)
+        ratio = frame_edge_ratio(self.cameras[k], self.goal, luma,
+                                 self.detectors[k].frame_tubes)
         self._frame_ratios[k] = ratio
         warning = frame_mismatch(self.cameras[k], ratio)
         if warning is not None:
@@ -276,8 +282,7 @@ class Judge:
             pending, self._buffer = self._buffer, []
             for group in pending:
                 out.extend(self._process(group))
-        for check in self._frame_checks:
-            check.join(timeout=10.0)
+        self._join_frame_checks()
         ball = self.tracker.ball
         tracks = ([ball] if ball is not None else []) + list(self.tracker.finished)
         for track in tracks:
@@ -391,9 +396,7 @@ class Judge:
         # where the better camera of a rig reads 2.05 or more.
         if len(self.cameras) < 2:
             return False
-        for check in self._frame_checks:
-            check.join(timeout=10.0)
-        self._frame_checks = [c for c in self._frame_checks if c.is_alive()]
+        self._join_frame_checks()
         return (len(self._frame_ratios) == len(self.cameras)
                 and all(r < FRAME_EDGE_RATIO_RIG for r in self._frame_ratios.values()))
 
