@@ -80,6 +80,12 @@ def depth_m(camera: Camera, points_m) -> np.ndarray:
     return pts @ camera.R[2] + camera.tvec[2]
 
 
+def pinhole_radius_px(camera: Camera, position_m, ball_radius_m: float) -> float:
+    """A ball's image radius at a point, px: the focal length over its depth (at least
+    0.1 m), without distortion or the cone's widening (`apparent_radius_px` has both)."""
+    return camera.focal_px * ball_radius_m / max(float(depth_m(camera, position_m)[0]), 0.1)
+
+
 def pixel_rays(camera: Camera, pixels) -> np.ndarray:
     """Unit directions in the pitch frame of the rays through pixels (distortion removed).
 

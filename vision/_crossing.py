@@ -23,7 +23,7 @@ from kickopt._models import Aero
 from kickopt._presets import GRAVITY_MPS2, get_preset
 
 from ._calibration import Camera
-from ._camera import pixel_rays
+from ._camera import pinhole_radius_px, pixel_rays
 from ._fit import (
     SPIN_PRIOR_RADPS,
     CameraStack,
@@ -240,9 +240,8 @@ class SegmentFitter:
                 rad.append(b.radius_px)
                 # The ball's radius at the point the tracker placed it (a blob smaller than
                 # that is a part of it: its centre's bias, see centre_bias_px).
-                cam = self.cameras[k]
-                depth = float(cam.R[2] @ o.point.position_m + cam.tvec[2])
-                whole.append(cam.focal_px * self.goal.ball_radius_m / max(depth, 0.1))
+                whole.append(pinhole_radius_px(self.cameras[k], o.point.position_m,
+                                               self.goal.ball_radius_m))
                 # The blob radius gives the depth, loosely: shading, blur and compression
                 # bias it by 10-25 % and scatter it by 15 % (benchmarks/README.md); gravity (in
                 # the air) and the ground (rolling) add to it.

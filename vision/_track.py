@@ -26,7 +26,7 @@ import numpy as np
 from kickopt._presets import GRAVITY_MPS2
 
 from ._calibration import Camera
-from ._camera import depth_m, project
+from ._camera import pinhole_radius_px, project
 from ._detect import BallDetector, Blob
 from ._goal import GoalFrame
 from ._linalg import inv, solve
@@ -451,8 +451,7 @@ class Tracker:
         return Track(self._next_id)
 
     def _expected_radius(self, cam: Camera, p: np.ndarray) -> float:
-        d = float(depth_m(cam, p)[0])
-        return cam.focal_px * self.goal.ball_radius_m / max(d, 0.1)
+        return pinhole_radius_px(cam, p, self.goal.ball_radius_m)
 
     def _point(self, blobs: dict[int, Blob], t: float, prior=None, shifts=None,
                shift_sigma=None) -> Point3 | None:
