@@ -67,6 +67,15 @@ SHADED_INSIDE_WEIGHT = 0.3
 # px predicted, 14.1 true, the refit 0.7 px worse, at a stated 0.06 px: the tracker gives
 # none there; benchmarks/README.md, Round 11).
 LIT_REFIT_RADIUS_SIGMA_PX = 0.25
+# The share of a partly hidden ball's edge points (those not on the frame's outline) that the
+# disc placed from the prediction, or beyond the blob's radius from its centroid, must run
+# through: what is left of such a ball's outline is the arc it shows, which the disc of its
+# radius runs through nearly whole (line rig, the bar clip's camera 0 behind the bar and the
+# near post: 89-100 % of 10-28 points); a disc that leaves a third of them out runs through
+# something else beside the frame (the stress clips' ball at rest beside the near post, the
+# white line and a shadow in its blob: 8 of 13), which main's fit from the centroid alone
+# does not take either (benchmarks/README.md, "A partly hidden ball's arc").
+HIDDEN_ARC_SHARE = 0.75
 
 
 @dataclass
@@ -136,20 +145,66 @@ def _frame_tubes(camera: Camera, goal: GoalFrame) -> np.ndarray:
     return mask
 
 
-def _draw_tube(mask, camera, points, radius):
+def _frame_depths(camera: Camera, goal: GoalFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Each post's and the bar's image told by how far the part is from the camera: the
+    depth along the optical axis of the nearest part whose outline (`_frame_outline`'s band,
+    drawn for each part alone) holds a pixel, and of the nearest part whose image or its band
+    does, m (inf elsewhere).
+
+    A part of the frame nearer than the ball hides it: the ball's blob ends along that part's
+    outline (also where the part's image lies over another's: the bar before the far post,
+    seen along the goal line), and nothing of the ball is seen over the part's image. A part
+    behind the ball hides nothing, and where the blob ends along its outline the edge test
+    (ball inside, background outside) tells the ball's edge from the ball going on unseen
+    over a post of its colour.
+
+    Returns:
+        ``(outline_m, image_m)``: float32 images of the camera's size.
+    """
+    r = goal.post_radius_m
+    parts = [np.array([[ax, ay, z] for z in np.linspace(0.0, goal.top_m, 24)])
+             for ax, ay in goal.post_axes_xy_m]
+    by, bz = goal.bar_axis_yz_m
+    parts.append(np.array([[x, by, bz] for x in np.linspace(-goal.outer_half_width_m,
+                                                              goal.outer_half_width_m, 48)]))
+    outline = np.full((camera.height, camera.width), np.inf, np.float32)
+    image = outline.copy()
+    k = np.ones((5, 5), np.uint8)
+    for pts in parts:
+        depth = np.full_like(outline, np.inf)
+        _draw_tube(depth, camera, pts, r, depth_values=True)
+        # (Within the part's image's box and the band's reach.)
+        x, y, w, h = cv2.boundingRect(np.isfinite(depth).astype(np.uint8))
+        if w == 0 or h == 0:
+            continue
+        box = (slice(max(y - 3, 0), y + h + 3), slice(max(x - 3, 0), x + w + 3))
+        part = depth[box]
+        band = _frame_outline(np.isfinite(part).astype(np.uint8)) > 0
+        # (The part's depth within 2 px: a minimum over 5 x 5, the band's reach.)
+        near = cv2.erode(part, k)
+        np.minimum(outline[box], np.where(band, near, np.inf), out=outline[box])
+        np.minimum(image[box], near, out=image[box])
+    return outline, image
+
+
+def _draw_tube(mask, camera, points, radius, depth_values: bool = False):
+    # A tube's image drawn into ``mask``: 255, or with ``depth_values`` each segment's depth
+    # (m, the mean of its ends').
     depth = points @ camera.R[2] + camera.tvec[2]
     ok = depth > 0.1
     if ok.sum() < 2:
         return
     px = project(camera, points[ok])
     width = np.maximum(camera.focal_px * radius / depth[ok], 1.0)
+    seg_depth = 0.5 * (depth[ok][1:] + depth[ok][:-1])
     for k in range(len(px) - 1):
         a, b = px[k], px[k + 1]
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
             continue
         if max(abs(a).max(), abs(b).max()) > 1e5:
             continue
-        cv2.line(mask, tuple(int(round(c)) for c in a), tuple(int(round(c)) for c in b), 255,
+        value = float(seg_depth[k]) if depth_values else 255
+        cv2.line(mask, tuple(int(round(c)) for c in a), tuple(int(round(c)) for c in b), value,
                  int(math.ceil(2 * width[k] + 2)))
 
 
@@ -190,6 +245,7 @@ class BallDetector:
         self.frame_tubes = _frame_tubes(camera, goal)
         self.frame_mask = _frame_mask(self.frame_tubes)
         self.frame_outline = _frame_outline(self.frame_tubes)
+        self.frame_outline_depth_m, self.frame_image_depth_m = _frame_depths(camera, goal)
         self.noise_dn = 2.0
         self.threshold = 14.0
         self.chroma_threshold = CHROMA_T
@@ -400,12 +456,47 @@ class BallDetector:
         dist = np.hypot(ground[:, 0] - ball[0], ground[:, 1] - ball[1])
         return down & (dist < GROUND_REACH_RADII * r)
 
-    def _on_frame_outline(self, points: np.ndarray, gx0: int, gy0: int) -> np.ndarray:
-        """Which box-coordinate points lie on the outline of the frame's image."""
-        h, w = self.frame_outline.shape
+    def _frame_bounds_m(self, radius_px: float,
+                        radius_sigma_px: float | None) -> tuple[float, float]:
+        """The depths along the optical axis beyond which a post's or the bar's axis is
+        certainly behind a ball of this image radius, and short of which it is certainly
+        before it, m (inf and 0 where the radius's error is not known).
+
+        The ball's depth is its radius's (the pinhole's, `vision._camera.pinhole_radius_px`),
+        within three of the radius's standard errors; a part is certainly behind or before
+        the ball where its axis is beyond that by the ball's and the post's radii (the two
+        solids do not overlap). A lone camera's predicted radius, whose error is not known,
+        can be a fifth off (11.1 px for 14.1: a 60 fps clip, benchmarks/README.md, Round 11),
+        metres of depth: which part of the frame is before the ball is not known there."""
+        rel = math.inf if radius_sigma_px is None else 3.0 * radius_sigma_px / radius_px
+        if rel >= 1.0:
+            return math.inf, 0.0
+        goal = self.goal
+        depth = self.camera.focal_px * goal.ball_radius_m / radius_px
+        apart = goal.ball_radius_m + goal.post_radius_m
+        return depth / (1.0 - rel) + apart, depth / (1.0 + rel) - apart
+
+    def _frame_at(self, image: np.ndarray, points: np.ndarray, gx0: int,
+                  gy0: int) -> np.ndarray:
+        # One of the frame's depth images at box-coordinate points, m.
+        h, w = image.shape
         col = np.clip(np.rint(points[:, 0] + gx0).astype(int), 0, w - 1)
         row = np.clip(np.rint(points[:, 1] + gy0).astype(int), 0, h - 1)
-        return self.frame_outline[row, col] > 0
+        return image[row, col]
+
+    def _hidden_by_frame(self, points: np.ndarray, gx0: int, gy0: int,
+                         bounds: tuple[float, float]) -> np.ndarray:
+        """Which box-coordinate outline points of a ball lie where a post or the bar may hide
+        it, so that they are not its edge: on the outline of a part of the frame not
+        certainly behind the ball, or over the image of a part certainly before it
+        (``bounds``: `_frame_bounds_m`)."""
+        behind, before = bounds
+        if not math.isfinite(behind):
+            # (Which part is before the ball not known: every part's outline, as drawn
+            # together.)
+            return self._frame_at(self.frame_outline, points, gx0, gy0) > 0
+        return ((self._frame_at(self.frame_outline_depth_m, points, gx0, gy0) < behind)
+                | (self._frame_at(self.frame_image_depth_m, points, gx0, gy0) < before))
 
     # ---------------------------------------------------------------------------- search
 
@@ -666,15 +757,26 @@ class BallDetector:
             outline = contour[::stride]
             found = self._visible_edges(frame, outline, gx0, gy0, x0, y0, t_y, t_c, gain)
             reliable, located, edge = found if found is not None else (None, None, None)
+            hidden = False  # (a part of the frame certainly before the ball cuts its blob)
             if reliable is not None and near and expected_radius_px >= 8.0:
                 # An outline along the frame's image is where a post or the bar hides the
                 # ball or matches its colour, not the ball's edge: such points are left out
                 # (they lie inside the ball's true outline, by up to its radius). (On a
                 # smaller ball the band, 5 px wide, would take in most of its outline.)
-                on_frame = self._on_frame_outline(edge, gx0, gy0) | \
-                    self._on_frame_outline(pts[::stride], gx0, gy0)
+                # A part of the frame certainly behind the ball hides none of it: there the
+                # edge test above tells the ball's edge from its colour's match. Over a part
+                # certainly before it no edge of the ball is seen (a shadow on the post, the
+                # post's own shading).
+                bounds = self._frame_bounds_m(expected_radius_px, radius_sigma_px)
+                on_frame = self._hidden_by_frame(edge, gx0, gy0, bounds) | \
+                    self._hidden_by_frame(pts[::stride], gx0, gy0, bounds)
                 reliable = reliable & ~on_frame
                 located = located & ~on_frame
+                # Hidden indeed where the outline runs along a part certainly before the
+                # ball (not one it may touch: at a contact with the post the ball may be in
+                # front of it, and the post's outline only matches its colour).
+                hidden = bool(np.any(self._frame_at(self.frame_outline_depth_m, pts[::stride],
+                                                    gx0, gy0) < bounds[1]))
             if GROUND_REACH_RADII > 0 and located is not None and located.sum() >= 10:
                 # A ball on the ground: its edge against the ground beside it is its shadow's
                 # or the contact's shade's, outside the silhouette (the centre placed low);
@@ -706,7 +808,42 @@ class BallDetector:
                 # sliver between posts, or a blob cut where no edge is seen): the edge does
                 # not place it, and the blob's centre keeps the error of its missing part.
                 fit = None
-            if fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) < radius:
+            if hidden and fit_points is not None:
+                # A ball partly hidden by a nearer part of the frame: its blob is the part
+                # seen, whose centroid lies off the ball's centre by up to its radius (the
+                # centroid of a part of a disc lies in the disc), beyond the robust fit's
+                # reach from there. The fit is made again from where the ball is expected (a
+                # disc: the part's own length is the frame's cut, not the ball's motion), and
+                # the fit that runs through more of the edge kept; of two that run through as
+                # much, the shorter streak (where the frame hides the streak's sides, a disc
+                # slid along it explains the arc seen as well, its middle moved by half the
+                # length).
+                other = enclosing_fit(
+                    fit_points, (u0 - gx0, v0 - gy0), angle, 0.0, expected_radius_px,
+                    radius_sigma, robust="tukey", iterations=4, inward_px=inward,
+                    max_length_px=max_length)
+                if other is not None and _explains(fit_points, other, angle,
+                                                   expected_radius_px, radius_sigma) and \
+                        _inliers(fit_points, other, angle) >= HIDDEN_ARC_SHARE * len(fit_points) \
+                        and (fit is None or (_inliers(fit_points, other, angle), -other[2])
+                             > (_inliers(fit_points, fit, angle), -fit[2])):
+                    fit = other
+            if fit is not None and hidden and math.hypot(fit[0] - mu_x, fit[1] - mu_y) >= radius:
+                # A fit further from the blob's centroid than the blob's radius: a ball whose
+                # centre is seen shows at least half its disc, its centroid within 0.42 of the
+                # radius of the centre (a half disc's) and its blob's half width at least a
+                # half; a part smaller puts the centre behind what hides it, the frame's image
+                # there (not certainly behind the ball), within the ball's radius.
+                # (And the disc runs through the arc seen as a hidden ball's does.)
+                centre = np.array([[fit[0], fit[1]]])
+                if not (self._frame_at(self.frame_image_depth_m, centre, gx0, gy0)[0]
+                        < bounds[0] and math.hypot(fit[0] - mu_x, fit[1] - mu_y)
+                        < expected_radius_px and _inliers(fit_points, fit, angle)
+                        >= HIDDEN_ARC_SHARE * len(fit_points)):
+                    fit = None
+            elif fit is not None and math.hypot(fit[0] - mu_x, fit[1] - mu_y) >= radius:
+                fit = None
+            if fit is not None:
                 shift = math.hypot(fit[0] - mu_x, fit[1] - mu_y)
                 cx, cy, length = fit[0], fit[1], fit[2]
                 edge_fit = True
@@ -762,17 +899,23 @@ def _explains(points: np.ndarray, fit, angle: float, radius_px: float,
         radius_px: the ball's radius (the one the fit was held near), px.
         radius_sigma_px: how far the fit's radius was allowed to stray, px.
     """
-    cx, cy, length, r = fit
-    if abs(r - radius_px) > 5.0 * radius_sigma_px:
+    if abs(fit[3] - radius_px) > 5.0 * radius_sigma_px:
         return False
+    inliers = _inliers(points, fit, angle, tolerance_px)
+    return inliers >= 8 and inliers >= 0.5 * len(points)
+
+
+def _inliers(points: np.ndarray, fit, angle: float, tolerance_px: float = 1.5) -> int:
+    """How many edge points lie within ``tolerance_px`` of a fitted disc's (or streak's)
+    outline (``fit`` and ``angle`` as in :func:`_explains`)."""
+    cx, cy, length, r = fit
     d0, d1 = math.cos(angle), math.sin(angle)
     rel = np.asarray(points, np.float64) - (cx, cy)
     a = rel[:, 0] * d0 + rel[:, 1] * d1
     b = rel[:, 1] * d0 - rel[:, 0] * d1
     h = 0.5 * length
     e = np.hypot(a - np.minimum(np.maximum(a, -h), h), b) - r
-    inliers = int(np.count_nonzero(np.abs(e) < tolerance_px))
-    return inliers >= 8 and inliers >= 0.5 * len(e)
+    return int(np.count_nonzero(np.abs(e) < tolerance_px))
 
 
 def _scaled(planes, gain: float):
