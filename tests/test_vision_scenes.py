@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from vision import BallDetector, BallPath, GoalFrame, law10_truth, make_scene, project
-from vision._camera import apparent_radius_px
+from vision._camera import apparent_radius_px, pinhole_radius_px, pixel_rays
 from vision._detect import _frame_tubes, enclosing_fit
 from vision._render import CameraRenderer
+from vision._scenes import camera_rig
 from vision._script import GROUND_RESTITUTION, Stop, build_path
 from vision._video import Frame
 
@@ -421,6 +422,112 @@ def test_detector_does_not_take_a_post_for_the_ball_edge():
             assert error < 3.0 * b.sigma_px
         else:
             assert error < 0.3 and b.sigma_px < 1.5
+
+
+def _ray_cast(cam, ball_m, sun, box, ss=4):
+    # The goal frame (white cylinders: the posts from the ground to the bar, the bar between
+    # the posts' outer sides), the grass, and a Lambertian ball (None: none) lit by a sun in
+    # the unit direction ``sun`` (pitch frame), each ray of ss x ss a pixel meeting the
+    # nearest; over ``box`` (x0, y0, x1, y1) px, grass elsewhere. Returns the BGR image and
+    # the share of the ball's rays that a part of the frame meets first.
+    grass, white = np.array((50.0, 120.0, 60.0)), np.array((225.0, 225.0, 225.0))
+    x0, y0, x1, y1 = box
+    img = np.tile(grass, (cam.height, cam.width, 1))
+    acc = np.zeros((y1 - y0, x1 - x0, 3))
+    c = cam.centre_m
+    sun = np.asarray(sun, float) / np.linalg.norm(sun)
+    ys, xs = np.mgrid[y0:y1, x0:x1].astype(float)
+    on_ball = hidden = 0
+
+    def cylinder(o, d, r):  # the nearest t > 0 where o + t d (2-D) meets a circle about 0
+        a, b, k = (d * d).sum(1), 2.0 * (d @ o), o @ o - r * r
+        disc = b * b - 4.0 * a * k
+        t = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * np.maximum(a, 1e-12))
+        return np.where((disc > 0.0) & (t > 0.0), t, np.inf)
+
+    for oy in (np.arange(ss) + 0.5) / ss - 0.5:
+        for ox in (np.arange(ss) + 0.5) / ss - 0.5:
+            d = pixel_rays(cam, np.stack([xs.ravel() + ox, ys.ravel() + oy], axis=1))
+            frame_t = np.full(len(d), np.inf)
+            for ax, ay in GOAL.post_axes_xy_m:
+                t = cylinder(c[:2] - (ax, ay), d[:, :2], GOAL.post_radius_m)
+                z = c[2] + t * d[:, 2]
+                frame_t = np.minimum(frame_t, np.where((z >= 0.0) & (z <= GOAL.top_m), t, np.inf))
+            by, bz = GOAL.bar_axis_yz_m
+            t = cylinder(c[1:] - (by, bz), d[:, 1:], GOAL.post_radius_m)
+            x = c[0] + t * d[:, 0]
+            frame_t = np.minimum(frame_t, np.where(np.abs(x) <= GOAL.outer_half_width_m, t,
+                                                   np.inf))
+            col = np.where(np.isfinite(frame_t)[:, None], white, grass)
+            if ball_m is not None:
+                o = c - ball_m
+                b, k = d @ o, o @ o - R * R
+                disc = b * b - k
+                t = np.where(disc > 0.0, -b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+                seen = np.isfinite(t) & (t < frame_t)
+                on_ball += int(np.isfinite(t).sum())
+                hidden += int((np.isfinite(t) & ~seen).sum())
+                n = (c + t[seen, None] * d[seen] - ball_m) / R
+                col[seen] = (0.3 + 0.7 * np.clip(n @ sun, 0.0, 1.0))[:, None] * white
+            acc += col.reshape(acc.shape)
+    img[y0:y1, x0:x1] = acc / (ss * ss)
+    return img.round().astype(np.uint8), hidden / max(on_ball, 1)
+
+
+@pytest.mark.parametrize("offset_radii, height_m, hidden_share", [
+    (0.9, 1.0, (0.25, 0.4)), (0.6, 1.0, (0.45, 0.6)), (0.3, 1.0, (0.6, 0.75)),
+    (0.45, 2.0, (0.5, 0.7))])
+def test_detector_places_a_ball_behind_the_near_post_by_the_arc_it_sees(
+        offset_radii, height_m, hidden_share):
+    # Seen along the goal line (the line rig's camera 0, nominal pose), a ball 1.5 m beyond
+    # the near post, moved across the line of sight by a fraction of its radius: the post
+    # hides a third to three quarters of its disc (ray-cast, lit from above, its underside
+    # shaded). What is seen is an arc of its outline and a chord along the post's edge; the
+    # disc of the radius its depth gives, fitted to the arc alone, places it. (Main put the
+    # least hidden 2.8 px off, its streak slid along the chord, and the others at the
+    # blob's centroid, 6.6 px off or more at a stated 50 px or more: its fit from the
+    # centroid, beyond the fit's reach from the centre, was refused.)
+    cam = camera_rig(GOAL, 2, 240.0, (1280, 720), jitter=0.0)[0]
+    c = cam.centre_m
+    ax, ay = min(GOAL.post_axes_xy_m, key=lambda a: math.hypot(a[0] - c[0], a[1] - c[1]))
+    post = np.array([ax, ay, height_m])
+    ray = (post - c) / np.linalg.norm(post - c)
+    across = np.cross(ray, (0.0, 0.0, 1.0))
+    ball = post + 1.5 * ray + offset_radii * R * across / np.linalg.norm(across)
+    u, v = project(cam, ball[None])[0]
+    r = pinhole_radius_px(cam, ball, R)
+    box = (int(u) - 60, int(v) - 60, int(u) + 60, int(v) + 60)
+    sun = (0.4, -0.3, 0.8)
+    det = BallDetector(cam, GOAL)
+    det.initialise([_frame(_ray_cast(cam, None, sun, box)[0])] * 3)
+    img, share = _ray_cast(cam, ball, sun, box)
+    assert hidden_share[0] < share < hidden_share[1]
+    # Predicted 1.8 px off, its radius known to 0.05 px (two cameras).
+    b = det.measure(_frame(img), u + 1.5, v - 1.0, 30.0, r, radius_sigma_px=0.05)
+    error = math.hypot(b.u - u, b.v - v)
+    assert b.edge_fit and error < 0.5 and error < b.sigma_px
+
+
+def test_detector_places_a_ball_behind_the_bar_before_the_far_post():
+    # Seen along the goal line from above (the line rig's camera 0), a ball just off the bar
+    # in the middle of the goal: the bar before it hides half its disc, and the far post's
+    # image (the bar's and the post's images overlap there) lies behind it. The bar's edge
+    # across the ball lies inside the frame's image drawn as one, where no outline of it was:
+    # each part's own outline, told by its depth, leaves the bar's out and keeps the far
+    # post's, which the ball's edge runs along. (Main: 5.4 px off, at a stated 45 px.)
+    cam = camera_rig(GOAL, 2, 240.0, (1280, 720), jitter=0.0)[0]
+    ball = np.array([-math.copysign(0.38, cam.centre_m[0]), -0.15, 2.30])
+    u, v = project(cam, ball[None])[0]
+    r = pinhole_radius_px(cam, ball, R)
+    box = (int(u) - 60, int(v) - 60, int(u) + 60, int(v) + 60)
+    sun = (0.4, -0.3, 0.8)
+    det = BallDetector(cam, GOAL)
+    det.initialise([_frame(_ray_cast(cam, None, sun, box)[0])] * 3)
+    img, share = _ray_cast(cam, ball, sun, box)
+    assert 0.4 < share < 0.6
+    b = det.measure(_frame(img), u + 1.5, v - 1.0, 30.0, r, radius_sigma_px=0.05)
+    error = math.hypot(b.u - u, b.v - v)
+    assert b.edge_fit and error < 0.5 and error < b.sigma_px
 
 
 def test_detector_does_not_place_a_lit_cap_as_the_whole_ball():
