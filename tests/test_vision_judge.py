@@ -158,6 +158,9 @@ def test_broken_input(clips, capsys, tmp_path):
     # Too many videos, and NAME=PATH with an unknown camera.
     code, _, err = judge(capsys, clip, videos=[cam0, cam1, cam1])
     assert code == 2 and "the calibration has 2 cameras" in one_error(err)
+    code, _, err = judge(capsys, clip, videos=[f"camX={cam0}", f"cam1={cam1}"])
+    assert code == 2 and "the calibration has no camera 'camX' (its cameras: cam0, cam1)" in \
+        one_error(err)
 
 
 def _remux(src, dst, keep):

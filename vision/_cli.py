@@ -338,6 +338,13 @@ def _register_judge(sub) -> None:
 
 
 def _pairs(values: list[str], names: tuple[str, ...], flag: str) -> dict[str, str]:
+    for v in values:
+        # NAME=PATH whose NAME is not a camera (a path of that name is not there, the part
+        # after '=' is).
+        name, _, rest = v.partition("=")
+        if name not in names and rest and not Path(v).exists() and Path(rest).exists():
+            raise CliError(f"{flag} {quote(v)}: the calibration has no camera {name!r} (its "
+                           f"cameras: {', '.join(names)})")
     named = [v for v in values if "=" in v and v.split("=", 1)[0] in names]
     if named and len(named) != len(values):
         raise CliError(f"{flag}: give every value as NAME=... or none (mixed: "
