@@ -574,8 +574,14 @@ def stopped(rng, *, preset="football", margin_m=None, speed_mps=None, cams=2, fp
     return _scene_from_state(f"stopped-{margin * 100:+.1f}cm", preset, y0, rng=rng, cams=cams,
                              fps=fps, image_size=image_size, scripted=(Stop(y_stop),),
                              after_s=0.4, occluders=occluders, y_enter_m=-2.0,
-                             description=f"stopped with the whole ball {margin * 100:+.1f} cm "
-                                         f"past the line", **kw)
+                             description=f"stopped {_how_far(margin)}", **kw)
+
+
+def _how_far(margin_m: float) -> str:
+    # A scripted margin in words (negative: the ball never wholly crossed).
+    if margin_m >= 0:
+        return f"with the whole ball {margin_m * 100:.1f} cm past the line"
+    return f"{-margin_m * 100:.1f} cm short of the whole ball crossing the line"
 
 
 def cleared(rng, *, preset="football", margin_m=None, speed_mps=None, cams=2, fps=240.0,
@@ -596,8 +602,7 @@ def cleared(rng, *, preset="football", margin_m=None, speed_mps=None, cams=2, fp
                              fps=fps, image_size=image_size,
                              scripted=(Clearance(r + margin, away),), after_s=0.35,
                              occluders=(defender,), y_enter_m=-2.0,
-                             description=f"cleared with the whole ball {margin * 100:+.1f} cm "
-                                         f"past the line", **kw)
+                             description=f"cleared {_how_far(margin)}", **kw)
 
 
 def with_decoys(scene: Scene, rng) -> Scene:
