@@ -109,6 +109,9 @@ def segments_join(before: list, after: list, radius_m: float) -> bool:
 
 
 DISAGREE = "the cameras disagree (out of sync or miscalibrated)"
+UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line between the posts "
+                "and under the bar: how it got there (over the line, or round the frame) was "
+                "not seen")
 
 
 class Judge:
@@ -417,6 +420,11 @@ class Judge:
             self._fit(track, prev, closed=True)
         decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s,
                                      earlier=list(state.fits.values()))
+        if decision.extra.get("crossing_observed") is False:
+            # Deep in the goal, but no segment of the track crossed the line through the
+            # mouth: how it got in (over the line, or round the frame, or another object
+            # taken for the ball) was not seen; the play's end says uncertain.
+            return []
         state.goal = decision
         return [decision]
 
@@ -637,6 +645,11 @@ class Judge:
                               "of the line")
             decision = decision_from_fit(fit, v, frame_no, t_now, reason,
                                          earlier=list(state.fits.values()))
+            if v is Verdict.GOAL and decision.extra.get("crossing_observed") is False:
+                # Deep in the goal, but no segment crossed the line through the mouth.
+                v = Verdict.UNCERTAIN
+                decision = decision_from_fit(fit, v, frame_no, t_now, UNSEEN_ENTRY,
+                                             earlier=list(state.fits.values()))
             if v is Verdict.GOAL:
                 state.goal = decision
         state.final = decision
