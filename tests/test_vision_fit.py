@@ -272,6 +272,45 @@ def test_a_goal_on_a_segment_just_split_off_inside_fits_the_one_that_crossed(mon
     assert d.margin_m == 0.03  # the certain margin is still the later segment's
 
 
+def test_no_goal_on_a_path_in_the_goal_that_no_segment_entered_through_the_mouth(monkeypatch):
+    # A track seen outside the goal (a wrong pairing far out), then, after a gap, deep in
+    # the goal: a round object carried behind the line. Its fitted segment began inside and
+    # no segment of the track crossed the line: neither a goal now nor at the play's end,
+    # where it is uncertain (how it got in was not seen).
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Verdict
+    from vision._judge import UNSEEN_ENTRY, Judge, _TrackState
+    from vision._track import Observation, Segment, Track
+    from vision._video import Frame
+
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    track = Track(1)
+    for k in range(10):
+        track.observations.append(Observation(k * 0.01, k, {}, {}, None, 0 if k < 2 else 1))
+    track.segments = [Segment(0, 0, 1, closed=True), Segment(1, 2, 9)]
+    inside = _segment_fit(segment=1, observed_s=(0.02, 0.09), margin_m=0.5,
+                          crossing_t_s=0.02, crossing_m=np.array([-2.2, 0.64, 1.2]),
+                          crossing_sigma_m=(2.3, 0.9))
+    monkeypatch.setattr(judge, "_fit", lambda *a, **k: None)
+    monkeypatch.setattr(judge, "_decides", lambda *a: True)
+    state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True,
+                                                   deepest_raw=(0.5, 0.01, 0.05, 5)))
+    state.fits[1] = inside
+    frame = Frame(0, 9, 0.09, np.zeros((2, 2), np.uint8), None, None, 0.0)
+    assert judge._emit_goal(track, state, inside, frame) == []
+    (d,) = judge._finalise(track, state, frame)
+    assert d.verdict is Verdict.UNCERTAIN and d.reason == UNSEEN_ENTRY
+    # With the segment before it crossing the line through the mouth, the same is a goal.
+    crossed = _segment_fit(segment=0, observed_s=(0.0, 0.01), margin_m=0.02,
+                           crossing_t_s=0.012, crossing_m=np.array([-2.3, R, 1.2]),
+                           crossing_sigma_m=(0.004, 0.003))
+    state = judge.states[1] = _TrackState(seen_outside=True, relevant=True)
+    state.fits.update({0: crossed, 1: inside})
+    (d,) = judge._emit_goal(track, state, inside, frame)
+    assert d.verdict is Verdict.GOAL and d.extra["crossing_segment"] == 0
+
+
 def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():
     from vision._crossing import entry_face
     from vision._decision import started_inside
