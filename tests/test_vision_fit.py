@@ -272,43 +272,65 @@ def test_a_goal_on_a_segment_just_split_off_inside_fits_the_one_that_crossed(mon
     assert d.margin_m == 0.03  # the certain margin is still the later segment's
 
 
-def test_no_goal_on_a_path_in_the_goal_that_no_segment_entered_through_the_mouth(monkeypatch):
-    # A track seen outside the goal (a wrong pairing far out), then, after a gap, deep in
-    # the goal: a round object carried behind the line. Its fitted segment began inside and
-    # no segment of the track crossed the line: neither a goal now nor at the play's end,
-    # where it is uncertain (how it got in was not seen).
+def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
+    # A segment whose fit puts it wholly behind the line from its first observation (the
+    # ball after the keeper's hands, or a round object carried behind the line): a goal on it
+    # needs the track seen crossing into the mouth, on the segment before or at the contact
+    # between them. (Stub fits: what is tested is the judge's use of the points.)
     from vision._calibration import Calibration, GoalSpec
     from vision._decision import Verdict
     from vision._judge import UNSEEN_ENTRY, Judge, _TrackState
+    from vision._reconstruct import Point3
     from vision._track import Observation, Segment, Track
     from vision._video import Frame
 
     R = GOAL.ball_radius_m
-    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
-    track = Track(1)
-    for k in range(10):
-        track.observations.append(Observation(k * 0.01, k, {}, {}, None, 0 if k < 2 else 1))
-    track.segments = [Segment(0, 0, 1, closed=True), Segment(1, 2, 9)]
-    inside = _segment_fit(segment=1, observed_s=(0.02, 0.09), margin_m=0.5,
-                          crossing_t_s=0.02, crossing_m=np.array([-2.2, 0.64, 1.2]),
-                          crossing_sigma_m=(2.3, 0.9))
-    monkeypatch.setattr(judge, "_fit", lambda *a, **k: None)
-    monkeypatch.setattr(judge, "_decides", lambda *a: True)
-    state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True,
-                                                   deepest_raw=(0.5, 0.01, 0.05, 5)))
-    state.fits[1] = inside
-    frame = Frame(0, 9, 0.09, np.zeros((2, 2), np.uint8), None, None, 0.0)
-    assert judge._emit_goal(track, state, inside, frame) == []
-    (d,) = judge._finalise(track, state, frame)
-    assert d.verdict is Verdict.UNCERTAIN and d.reason == UNSEEN_ENTRY
-    # With the segment before it crossing the line through the mouth, the same is a goal.
-    crossed = _segment_fit(segment=0, observed_s=(0.0, 0.01), margin_m=0.02,
-                           crossing_t_s=0.012, crossing_m=np.array([-2.3, R, 1.2]),
-                           crossing_sigma_m=(0.004, 0.003))
-    state = judge.states[1] = _TrackState(seen_outside=True, relevant=True)
-    state.fits.update({0: crossed, 1: inside})
-    (d,) = judge._emit_goal(track, state, inside, frame)
-    assert d.verdict is Verdict.GOAL and d.extra["crossing_segment"] == 0
+    cov = np.eye(3) * 0.004**2
+
+    def judged(before, after):
+        # ``before``, ``after``: (t, x, y, z) rows of the two segments' points.
+        judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+        monkeypatch.setattr(judge, "_fit", lambda *a, **k: None)
+        track = Track(1)
+        for k, (t, *p) in enumerate(list(before) + list(after)):
+            track.observations.append(Observation(t, k, {}, {}, Point3(t, np.array(p), cov,
+                                                                        (0, 1)),
+                                                  int(k >= len(before))))
+        n = len(before)
+        track.segments = [Segment(0, 0, n - 1, closed=True),
+                          Segment(1, n, len(track.observations) - 1)]
+        first = after[0]
+        inside = _segment_fit(segment=1, observed_s=(first[0], after[-1][0]), margin_m=0.05,
+                              margin_sigma_m=0.005, crossing_t_s=first[0],
+                              crossing_m=np.array(first[1:]), crossing_sigma_m=(0.01, 0.01))
+        state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True,
+                                                       deepest_raw=(0.05, 0.005, 0.5, 5)))
+        state.fits[1] = inside
+        frame = Frame(0, len(track.observations), after[-1][0], np.zeros((2, 2), np.uint8),
+                      None, None, 0.0)
+        early = judge._emit_goal(track, state, inside, frame)
+        return early, judge._finalise(track, state, frame)
+
+    def rows(t0, p0, v, n):
+        return [(t0 + i / 240, *(np.asarray(p0) + np.asarray(v) * (i / 240))) for i in range(n)]
+
+    # Rolling over the line at 3 m/s into the keeper's hands at y = 0.09 (the whole ball not
+    # yet over), pushed on to rest 5 cm behind it: the crossing is at the contact.
+    before = rows(0.0, (2.68, 0.09 - 3.0 * 30 / 240, R), (0.0, 3.0, 0.0), 31)
+    after = rows(31 / 240, (2.68, 0.10, R), (0.0, 1.5, 0.0), 20)
+    (goal,), _ = judged(before, after)
+    assert goal.verdict is Verdict.GOAL and goal.extra["crossing_at_contact"] == [0, 1]
+    assert goal.x_m == pytest.approx(2.68) and goal.z_m == pytest.approx(R)
+    # The same beside the post (x = 3.8 m: round the frame, into the side netting): none.
+    shift = np.array([0.0, 1.12, 0.0, 0.0])
+    early, (last,) = judged([tuple(np.add(p, shift)) for p in before],
+                            [tuple(np.add(p, shift)) for p in after])
+    assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
+    # A wrong pairing far out at 10 m/s, then a round object carried at 3.7 m/s behind the
+    # line, 1.2 m up: they cannot be one ball (5.5 m in 0.1 s), so nothing entered the goal.
+    early, (last,) = judged(rows(0.0, (-2.5, -5.0, 1.27), (0.0, 10.0, 0.0), 3),
+                            rows(0.1, (-2.67, 0.64, 1.22), (3.7, 0.0, 0.0), 40))
+    assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
 
 
 def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():

@@ -420,13 +420,51 @@ class Judge:
             self._fit(track, prev, closed=True)
         decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s,
                                      earlier=list(state.fits.values()))
-        if decision.extra.get("crossing_observed") is False:
+        if decision.extra.get("crossing_observed") is False and \
+                not self._entered_between(track, fit.segment, decision):
             # Deep in the goal, but no segment of the track crossed the line through the
             # mouth: how it got in (over the line, or round the frame, or another object
             # taken for the ball) was not seen; the play's end says uncertain.
             return []
         state.goal = decision
         return [decision]
+
+    def _entered_between(self, track: Track, index: int, decision: Decision) -> bool:
+        """Whether a segment that began inside the goal (by its fit) was entered through the
+        mouth from the segment before it, the crossing seen at the contact between them (the
+        keeper's hands as the ball rolls over: the fit of the later part puts the whole of it
+        behind the line); if so ``decision`` reports that crossing.
+
+        The two must be one ball's (:func:`segments_join`), and their points about the
+        contact (the earlier one's last, the later one's first) must go from short of the
+        plane ``y = r`` to past it, between two points whose straight path crosses it within
+        the mouth, 3 standard errors inside the posts and under the bar."""
+        if index < 1 or not self._joins_next(track, index - 1):
+            return False
+        before = track.segment_points(index - 1)
+        if len(before) < 3:
+            return False
+        points = [o.point for o in before[-8:] + track.segment_points(index)[:24]]
+        r = self.goal.ball_radius_m
+        for a, b in zip(points, points[1:], strict=False):
+            pa, pb = a.position_m, b.position_m
+            if pa[1] < r <= pb[1]:
+                break
+        else:
+            return False
+        w = (r - pa[1]) / (pb[1] - pa[1])
+        c = pa + w * (pb - pa)
+        cov = (1.0 - w) ** 2 * a.covariance + w**2 * b.covariance
+        sx, sz = math.sqrt(max(float(cov[0, 0]), 0.0)), math.sqrt(max(float(cov[2, 2]), 0.0))
+        inner = self.goal.outer_half_width_m - r
+        if abs(c[0]) + K_SIGMA * sx > inner or c[2] + K_SIGMA * sz > self.goal.top_m - r:
+            return False
+        decision.t_s = a.t_s + w * (b.t_s - a.t_s)
+        decision.x_m, decision.z_m = float(c[0]), float(c[2])
+        decision.extra.pop("crossing_observed", None)
+        decision.extra["crossing_sigma_m"] = [round(sx, 4), round(sz, 4)]
+        decision.extra["crossing_at_contact"] = [index - 1, index]
+        return True
 
     def _maybe_goal(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
         if state.goal is not None or not track.confirmed or self._cameras_disagree:
@@ -645,7 +683,8 @@ class Judge:
                               "of the line")
             decision = decision_from_fit(fit, v, frame_no, t_now, reason,
                                          earlier=list(state.fits.values()))
-            if v is Verdict.GOAL and decision.extra.get("crossing_observed") is False:
+            if v is Verdict.GOAL and decision.extra.get("crossing_observed") is False and \
+                    not self._entered_between(track, fit.segment, decision):
                 # Deep in the goal, but no segment crossed the line through the mouth.
                 v = Verdict.UNCERTAIN
                 decision = decision_from_fit(fit, v, frame_no, t_now, UNSEEN_ENTRY,
