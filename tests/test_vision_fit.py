@@ -331,6 +331,12 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
     early, (last,) = judged(rows(0.0, (-2.5, -5.0, 1.27), (0.0, 10.0, 0.0), 3),
                             rows(0.1, (-2.67, 0.64, 1.22), (3.7, 0.0, 0.0), 40))
     assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
+    # The same jump inside the earlier segment (the object behind the line followed on in
+    # it): the two points either side of the line are 5.6 m apart, no crossing seen.
+    carried = rows(0.1, (-2.67, 0.64, 1.22), (3.7, 0.0, 0.0), 43)
+    early, (last,) = judged(rows(0.0, (-2.5, -5.0, 1.27), (0.0, 10.0, 0.0), 3) + carried[:3],
+                            carried[3:])
+    assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
 
 
 def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():

@@ -433,12 +433,13 @@ class Judge:
         """Whether a segment that began inside the goal (by its fit) was entered through the
         mouth from the segment before it, the crossing seen at the contact between them (the
         keeper's hands as the ball rolls over: the fit of the later part puts the whole of it
-        behind the line); if so ``decision`` reports that crossing.
+        behind the line); if so ``decision`` says so (``crossing_at_contact``).
 
         The two must be one ball's (:func:`segments_join`), and their points about the
         contact (the earlier one's last, the later one's first) must go from short of the
-        plane ``y = r`` to past it, between two points whose straight path crosses it within
-        the mouth, 3 standard errors inside the posts and under the bar."""
+        plane ``y = r`` to past it, between two points less than two ball diameters apart whose
+        straight path crosses it within the mouth, 3 standard errors inside the posts and
+        under the bar."""
         if index < 1 or not self._joins_next(track, index - 1):
             return False
         before = track.segment_points(index - 1)
@@ -448,7 +449,9 @@ class Judge:
         r = self.goal.ball_radius_m
         for a, b in zip(points, points[1:], strict=False):
             pa, pb = a.position_m, b.position_m
-            if pa[1] < r <= pb[1]:
+            # (Two points less than two diameters apart: the crossing seen, not a jump from
+            # one object to another.)
+            if pa[1] < r <= pb[1] and float(np.linalg.norm(pb - pa)) <= 4.0 * r:
                 break
         else:
             return False
@@ -459,10 +462,9 @@ class Judge:
         inner = self.goal.outer_half_width_m - r
         if abs(c[0]) + K_SIGMA * sx > inner or c[2] + K_SIGMA * sz > self.goal.top_m - r:
             return False
-        decision.t_s = a.t_s + w * (b.t_s - a.t_s)
-        decision.x_m, decision.z_m = float(c[0]), float(c[2])
+        # (The crossing reported stays the later segment's first point, its fit's: two raw
+        # points place it no better.)
         decision.extra.pop("crossing_observed", None)
-        decision.extra["crossing_sigma_m"] = [round(sx, 4), round(sz, 4)]
         decision.extra["crossing_at_contact"] = [index - 1, index]
         return True
 
