@@ -109,6 +109,8 @@ def segments_join(before: list, after: list, radius_m: float) -> bool:
 
 
 DISAGREE = "the cameras disagree (out of sync or miscalibrated)"
+MOUTH_DOUBT = ("in the goal, but where it crossed the line is not known well enough to tell it "
+               "passed between the posts and under the bar")
 UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line between the posts "
                 "and under the bar: how it got there (over the line, or round the frame) was "
                 "not seen")
@@ -426,6 +428,8 @@ class Judge:
             # mouth: how it got in (over the line, or round the frame, or another object
             # taken for the ball) was not seen; the play's end says uncertain.
             return []
+        if self._crossing_in_doubt(decision):
+            return []
         state.goal = decision
         return [decision]
 
@@ -467,6 +471,20 @@ class Judge:
         decision.extra.pop("crossing_observed", None)
         decision.extra["crossing_at_contact"] = [index - 1, index]
         return True
+
+    def _crossing_in_doubt(self, decision: Decision) -> bool:
+        """Whether a goal's crossing may have been outside the mouth: its centre within
+        ``K_SIGMA`` standard errors of the posts' or the bar's edge of the plane ``y = r``
+        (one camera along the line, its depth across the posts unknown: the ball may have
+        gone round the post into the side netting). A crossing seen at a contact was
+        checked where it was found."""
+        sigma = decision.extra.get("crossing_sigma_m")
+        if sigma is None or "crossing_at_contact" in decision.extra:
+            return False
+        r = self.goal.ball_radius_m
+        sx, sz = (math.inf if s is None else s for s in sigma)
+        return bool(abs(decision.x_m) + K_SIGMA * sx > self.goal.outer_half_width_m - r
+                    or decision.z_m + K_SIGMA * sz > self.goal.top_m - r)
 
     def _maybe_goal(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
         if state.goal is not None or not track.confirmed or self._cameras_disagree:
@@ -690,6 +708,10 @@ class Judge:
                 # Deep in the goal, but no segment crossed the line through the mouth.
                 v = Verdict.UNCERTAIN
                 decision = decision_from_fit(fit, v, frame_no, t_now, UNSEEN_ENTRY,
+                                             earlier=list(state.fits.values()))
+            elif v is Verdict.GOAL and self._crossing_in_doubt(decision):
+                v = Verdict.UNCERTAIN
+                decision = decision_from_fit(fit, v, frame_no, t_now, MOUTH_DOUBT,
                                              earlier=list(state.fits.values()))
             if v is Verdict.GOAL:
                 state.goal = decision
