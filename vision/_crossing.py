@@ -446,10 +446,6 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     beyond = max(t[k] - t_last_obs, 0.0)
     model = 0.5 * MODEL_ACCEL_SIGMA_MPS2 * beyond**2
     margin_sigma = math.sqrt(max(var, 0.0) + SYSTEMATIC_SIGMA_M**2 + model**2)
-    if margin > 0.0:
-        margin_sigma = _faces_sigma(goal, pos[k], jac[k][:3] @ (cov + r.bias_covariance)
-                                    @ jac[k][:3].T, SYSTEMATIC_SIGMA_M**2 + model**2,
-                                    margin, margin_sigma)
     # A fitted path through the ground is no ball's, and one that misses the images by far
     # more than their errors is no model of them: such a fit decides nothing.
     dip = goal.ball_radius_m - float(np.min(pos[:, 2]))
@@ -561,36 +557,6 @@ def entry_face(goal: GoalFrame, outside_m: np.ndarray) -> tuple[int, int]:
     gap = np.where(np.isfinite(np.maximum(below, above)), np.maximum(below, above), -np.inf)
     axis = int(np.argmax(gap))
     return axis, int(above[axis] > below[axis])
-
-
-def _faces_sigma(goal: GoalFrame, p: np.ndarray, cov_p: np.ndarray, floor_m2: float,
-                 margin_m: float, sigma_m: float) -> float:
-    """The standard error a margin inside the goal box must carry so that every face of
-    the box, not only the nearest, is as many standard errors away as the margin says.
-
-    A margin is the distance to the nearest face, and its error (from the gradient) is the
-    position's error across that face only. Where the position is uncertain along another
-    face's normal by more (one camera looking along the goal line, its depth across the
-    posts unknown), that face may be nearer in standard errors: the ball could be in the
-    side netting. Returns ``max(sigma_m, margin_m * max_f(sigma_f / d_f))``, so that
-    ``margin_m / result`` is the least of the faces' ``d_f / sigma_f``.
-
-    Arguments:
-        goal: the goal frame.
-        p: the ball's centre at the margin, m (inside the box).
-        cov_p: its 3x3 covariance, m^2.
-        floor_m2: the variance every distance has besides (systematic, model), m^2.
-        margin_m: the margin (the least distance to a face), m.
-        sigma_m: its standard error across the nearest face, m.
-    """
-    lo, hi = goal._centre_box
-    worst = sigma_m / margin_m
-    for axis in range(3):
-        s = math.sqrt(max(float(cov_p[axis, axis]), 0.0) + floor_m2)
-        for d in (p[axis] - lo[axis], hi[axis] - p[axis]):
-            if math.isfinite(d) and d > 0.0:
-                worst = max(worst, s / d)
-    return margin_m * worst
 
 
 def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:
