@@ -339,6 +339,43 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
     assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
 
 
+def test_no_goal_where_the_crossing_may_have_been_round_the_post(monkeypatch):
+    # Deep in the goal, its crossing fitted from one camera along the line: 0.77 m from the
+    # middle, but 2.3 m uncertain across the posts (the camera's depth): the ball may have
+    # gone round the post into the side netting. No goal now, uncertain at the play's end.
+    # The same crossing known to 5 mm is a goal, next to the post too.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Verdict
+    from vision._judge import MOUTH_DOUBT, Judge, _TrackState
+    from vision._track import Track
+    from vision._video import Frame
+
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    monkeypatch.setattr(judge, "_decides", lambda *a: True)
+    frame = Frame(0, 9, 0.5, np.zeros((2, 2), np.uint8), None, None, 0.0)
+    inner = GOAL.outer_half_width_m - R
+
+    def judged(x_m, sigma_m):
+        fit = _segment_fit(observed_s=(0.2, 0.5), margin_m=0.89, margin_sigma_m=0.02,
+                           crossing_t_s=0.36, crossing_m=np.array([x_m, R, 0.56]),
+                           crossing_sigma_m=sigma_m)
+        state = _TrackState(seen_outside=True, relevant=True,
+                            deepest_raw=(0.89, 0.02, 0.4, 5))
+        state.fits[0] = fit
+        judge.states[1] = state
+        return judge._emit_goal(Track(1), state, fit, frame), state
+
+    early, state = judged(0.77, (2.27, 0.7))
+    assert early == []
+    (last,) = judge._finalise(Track(1), state, frame)
+    assert last.verdict is Verdict.UNCERTAIN and last.reason == MOUTH_DOUBT
+    for x in (0.77, inner - 0.02):
+        (goal,), _ = judged(x, (0.005, 0.005))
+        assert goal.verdict is Verdict.GOAL
+    assert judged(inner - 0.01, (0.005, 0.005))[0] == []
+
+
 def test_a_path_into_the_goal_box_from_above_is_no_crossing_of_the_line():
     from vision._crossing import entry_face
     from vision._decision import started_inside
