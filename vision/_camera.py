@@ -100,9 +100,13 @@ def pixel_rays(camera: Camera, pixels) -> np.ndarray:
     normalized = cv2.undistortPoints(px, camera.K, camera.dist,
                                      criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS,
                                                40, 1e-12)).reshape(-1, 2)
-    rays_c = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)
+    rays_c = np.empty((len(normalized), 3))
+    rays_c[:, :2] = normalized
+    rays_c[:, 2] = 1.0
     rays = rays_c @ camera.R  # R^T applied to each row
-    return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    # (Each row's length as np.linalg.norm takes it, without its checks: the tracker and the
+    # detector ask for a few rays many times an instant.)
+    return rays / np.sqrt(np.add.reduce(rays * rays, axis=1, keepdims=True))
 
 
 def apparent_radius_px(camera: Camera, centres_m, radius_m: float) -> np.ndarray:

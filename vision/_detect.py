@@ -370,17 +370,19 @@ class BallDetector:
             return None
         k = 1
         tangent = np.concatenate([pts[k:], pts[:k]]) - np.concatenate([pts[-k:], pts[:-k]])
-        normal = np.stack([tangent[:, 1], -tangent[:, 0]], axis=1)
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
+        # (The tangent turned a quarter: (t_y, -t_x); its length as np.linalg.norm takes it.)
+        normal = tangent[:, ::-1] * _TURN
+        normal /= np.maximum(np.sqrt(np.add.reduce(normal * normal, axis=1, keepdims=True)),
+                             1e-9)
         # OpenCV's outer contours run one way round: point the normals outward.
         centre = pts.mean(axis=0)
-        if np.mean(np.sum((pts - centre) * normal, axis=1)) < 0:
+        if ((pts - centre) * normal).sum(axis=1).mean() < 0:
             normal = -normal
         gx = pts[:, 0] + gx0
         gy = pts[:, 1] + gy0
         # Profiles along the normals: the frame's difference from the background (luma and
         # chroma, grey levels) from 4 px inside the outline to 4 px outside.
-        offsets = np.arange(-4.0, 4.01, 0.5)
+        offsets = _OFFSETS
         xs = (gx[:, None] + offsets[None, :] * normal[:, 0:1]).ravel()
         ys = (gy[:, None] + offsets[None, :] * normal[:, 1:2]).ravel()
         bg = self._bg8
@@ -398,8 +400,7 @@ class BallDetector:
             by = BLACK_DN + gain * (by - BLACK_DN)
             bu, bv = 128.0 + gain * (bu - 128.0), 128.0 + gain * (bv - 128.0)
         dy, du, dv = fy - by, fu - bu, fv - bv
-        i_in = int(np.argmin(np.abs(offsets + 1.5)))
-        i_out = int(np.argmin(np.abs(offsets - 2.5)))
+        i_in, i_out = _I_IN, _I_OUT
         # The ball just inside against the background just outside, and what is just
         # outside against the background there.
         contrast = np.maximum(np.abs(fy[:, i_in] - by[:, i_out]) / t_y,
@@ -411,18 +412,17 @@ class BallDetector:
         # The half-way point of each profile, from the inside level (the strongest of the
         # first 2.5 px inside the outline, so that shading further in does not count).
         level = np.sqrt(dy * dy + du * du + dv * dv)
-        inner = (offsets >= -2.5) & (offsets <= 0.0)
-        peak = level[:, inner].max(axis=1)
+        peak = level[:, _INNER].max(axis=1)
         half = 0.5 * peak[:, None]
         above = level >= half
         # The outermost sample above half the peak, from the inside on (no gap allowed
         # after the last: the profile must fall and stay down).
         last = len(offsets) - 1 - np.argmax(above[:, ::-1], axis=1)
         ok = (last < len(offsets) - 1) & (peak > 0.0)
-        j = np.clip(last, 0, len(offsets) - 2)
+        j = np.minimum(last, len(offsets) - 2)  # (last >= 0)
         rows = np.arange(n)
         a, b = level[rows, j], level[rows, j + 1]
-        frac = np.clip((a - half[:, 0]) / np.maximum(a - b, 1e-6), 0.0, 1.0)
+        frac = np.minimum(np.maximum((a - half[:, 0]) / np.maximum(a - b, 1e-6), 0.0), 1.0)
         shift = offsets[j] + frac * (offsets[1] - offsets[0])
         # A profile that never falls within the window, or falls far from the outline, is
         # not a clean edge.
@@ -670,8 +670,9 @@ class BallDetector:
         # is too wide: threshold again relative to the blob's own strength.
         vals = sc_box[region > 0]
         q = int(0.9 * (len(vals) - 1))
-        # The q-th smallest score from its histogram (uint8 scores: cheaper than a partition).
-        peak = float(np.searchsorted(np.cumsum(np.bincount(vals, minlength=256)), q + 1))
+        # The q-th smallest score (a partition of a few hundred uint8 values: cheaper than
+        # their histogram's cumulative sum).
+        peak = float(np.partition(vals, q)[q])
         t2 = max(64.0, ADAPTIVE * peak)
         strong = cv2.threshold(sc_box, t2, 1, cv2.THRESH_BINARY)[1]
         strong &= cv2.dilate(region, _KERNEL5)
@@ -933,14 +934,17 @@ def _gain_of(y: np.ndarray, by: np.ndarray, least: int, threshold: float) -> flo
     """The median ratio of a frame's luma to the background's above black; 1.0 where that
     changes the typical background level by less than ``GAIN_TOLERANCE`` of the luma
     ``threshold``, or with fewer than ``least`` pixels bright enough to say."""
-    fy = y.astype(np.float32) - BLACK_DN
-    bg = by.astype(np.float32) - BLACK_DN
-    ok = bg > 16.0  # (dark pixels say little about a ratio)
+    # (The test and the conversions on the uint8 images' bright pixels only: a background
+    # level above 16 over black is a code above 32.)
+    ok = by > 2 * BLACK_DN  # (dark pixels say little about a ratio)
     if int(np.count_nonzero(ok)) < least:
         return 1.0
-    level = bg[ok]
-    gain = float(np.clip(_median_of(np.maximum(fy[ok], 0.0) / level), 0.25, 4.0))
-    change = abs(gain - 1.0) * float(np.mean(level))
+    level = by[ok].astype(np.float32) - BLACK_DN
+    fy = y[ok].astype(np.float32) - BLACK_DN
+    gain = min(max(_median_of(np.maximum(fy, 0.0) / level), 0.25), 4.0)
+    if gain == 1.0:
+        return 1.0
+    change = abs(gain - 1.0) * float(level.mean())
     return 1.0 if change < GAIN_TOLERANCE * threshold else gain
 
 
@@ -1131,7 +1135,8 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     jac = np.empty((4, len(pa)))  # minus the Jacobian's rows: d e / d (ca, cb, h, r)
     jac[3] = 1.0
     # The radius prior and a little damping, on the normal equations' diagonal.
-    damping = np.diag([1e-6, 1e-6, 1e-6, 1e-6 + 1.0 / radius_sigma**2])
+    damping = _DAMPING.copy()
+    damping[3, 3] += 1.0 / radius_sigma**2
     if light is not None:
         la = light[0] * d0 + light[1] * d1
         lb = light[1] * d0 - light[0] * d1
@@ -1162,26 +1167,28 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
         lhs = jw @ jac.T + damping
         rhs = jw @ e
         rhs[3] -= (r - radius) / radius_sigma**2
+        # (The step's parts as Python floats: the same arithmetic as numpy's scalars, without
+        # their overhead.)
         try:
-            step = solve(lhs, rhs)
-            if not 0.0 <= h + step[2] <= h_max:
+            s0, s1, s2, s3 = solve(lhs, rhs).tolist()
+            if not 0.0 <= h + s2 <= h_max:
                 # The length at its bound (a disc, or the longest streak the motion allows):
                 # the other three solved with it held there, not with a step it cannot take
                 # (that would leave the centre short of where the points put it).
-                hold = min(max(h + step[2], 0.0), h_max) - h
-                keep = [0, 1, 3]
-                sub = solve(lhs[np.ix_(keep, keep)], rhs[keep] - lhs[keep, 2] * hold)
-                step = np.array([sub[0], sub[1], hold, sub[2]])
+                s2 = min(max(h + s2, 0.0), h_max) - h
+                s0, s1, s3 = solve(lhs[_KEEP_ROWS, _KEEP], rhs[_KEEP] - lhs[_KEEP, 2] * s2) \
+                    .tolist()
         except np.linalg.LinAlgError:
             return None
-        ca, cb, h, r = ca + step[0], cb + step[1], h + step[2], r + step[3]
-        if np.abs(step).max() < 1e-3:  # (NaN propagates: such a fit fails below)
+        ca, cb, h, r = ca + s0, cb + s1, h + s2, r + s3
+        # (A NaN fails every test: such a fit goes on, and fails below.)
+        if abs(s0) < 1e-3 and abs(s1) < 1e-3 and abs(s2) < 1e-3 and abs(s3) < 1e-3:
             break
-    cx = centre[0] + ca * d0 - cb * d1
-    cy = centre[1] + ca * d1 + cb * d0
+    cx = np.float64(centre[0] + ca * d0 - cb * d1)
+    cy = np.float64(centre[1] + ca * d1 + cb * d0)
     if not (np.isfinite(cx) and np.isfinite(cy) and r > 0.5):
         return None
-    return cx, cy, 2.0 * h, r
+    return cx, cy, np.float64(2.0 * h), np.float64(r)
 
 
 def _lit_direction(y: np.ndarray, filled: np.ndarray) -> np.ndarray | None:
@@ -1209,3 +1216,15 @@ def _lit_direction(y: np.ndarray, filled: np.ndarray) -> np.ndarray | None:
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
 _KERNEL5 = np.ones((5, 5), np.uint8)
+# The edge profiles of _visible_edges: offsets along the outline's normal (px), the samples
+# just inside and just outside it, and those inside over which the ball's level is taken.
+_OFFSETS = np.arange(-4.0, 4.01, 0.5)
+_I_IN = int(np.argmin(np.abs(_OFFSETS + 1.5)))
+_I_OUT = int(np.argmin(np.abs(_OFFSETS - 2.5)))
+_INNER = np.flatnonzero((_OFFSETS >= -2.5) & (_OFFSETS <= 0.0))
+_TURN = np.array([1.0, -1.0])
+# enclosing_fit's damping (the radius prior is added to its last entry) and the parameters
+# solved for with the length held at its bound: (ca, cb, r).
+_DAMPING = np.diag([1e-6, 1e-6, 1e-6, 1e-6])
+_KEEP = np.array([0, 1, 3])
+_KEEP_ROWS = _KEEP[:, None]

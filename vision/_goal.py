@@ -115,10 +115,12 @@ class GoalFrame:
         lo, hi = self._centre_box
         below, above = lo - p, p - hi
         gap = np.maximum(below, above)
-        inside = np.all(gap <= 0.0, axis=-1)
+        # (The reductions as methods: the same ones, without numpy's wrappers; the tracker and
+        # the judge ask for a point's depth several times an instant.)
+        inside = (gap <= 0.0).all(axis=-1)
         gap_finite = np.where(np.isfinite(gap), gap, -np.inf)
-        outside = np.sqrt(np.sum(np.maximum(gap_finite, 0.0) ** 2, axis=-1))
-        return np.where(inside, -np.max(gap_finite, axis=-1), -outside)
+        outside = np.sqrt((np.maximum(gap_finite, 0.0) ** 2).sum(axis=-1))
+        return np.where(inside, -gap_finite.max(axis=-1), -outside)
 
     def post_bar_distance_m(self, positions_m) -> np.ndarray:
         """Distance from ball centres to the nearest post or bar surface, m (negative inside)."""

@@ -105,6 +105,9 @@ class Segment:
         return self.last - self.first + 1
 
 
+_ROWS3 = np.arange(3)
+
+
 @dataclass
 class Kinematics:
     """A local constant-acceleration fit: state at ``t_s`` and its covariance."""
@@ -119,7 +122,11 @@ class Kinematics:
     def predict(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position and its covariance at a time."""
         tau = t_s - self.t_s
-        a = np.hstack([np.eye(3), tau * np.eye(3), 0.5 * tau * tau * np.eye(3)])
+        # [I, tau I, tau^2/2 I] (its entries set, not three identities stacked).
+        a = np.zeros((3, 9))
+        a[_ROWS3, _ROWS3] = 1.0
+        a[_ROWS3, _ROWS3 + 3] = tau
+        a[_ROWS3, _ROWS3 + 6] = 0.5 * tau * tau
         p = self.position_m + tau * self.velocity_mps + 0.5 * tau * tau * self.acceleration_mps2
         return p, a @ self.covariance @ a.T
 
