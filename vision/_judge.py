@@ -422,16 +422,35 @@ class Judge:
             self._fit(track, prev, closed=True)
         decision = decision_from_fit(fit, Verdict.GOAL, frame.index, frame.t_s,
                                      earlier=list(state.fits.values()))
-        if decision.extra.get("crossing_observed") is False and \
-                not self._entered_between(track, fit.segment, decision):
-            # Deep in the goal, but no segment of the track crossed the line through the
-            # mouth: how it got in (over the line, or round the frame, or another object
-            # taken for the ball) was not seen; the play's end says uncertain.
-            return []
-        if self._crossing_in_doubt(decision):
-            return []
+        if self._goal_doubt(track, fit, decision) is not None:
+            return []  # (the play's end says uncertain)
         state.goal = decision
         return [decision]
+
+    def _goal_doubt(self, track: Track, fit: SegmentFit, decision: Decision) -> str | None:
+        """Why a goal ``decision`` on ``fit`` is not certain after all (its reason for
+        ``uncertain``), or None.
+
+        Deep in the goal, but no segment of the track seen crossing the line through the
+        mouth, nor the crossing seen at a contact (:meth:`_entered_between`): how it got in
+        (over the line, round the frame, or another object taken for the ball) was not seen.
+        Or its crossing may have been outside the mouth (:meth:`_inside_mouth`)."""
+        if decision.extra.get("crossing_observed") is False:
+            return None if self._entered_between(track, fit.segment, decision) else UNSEEN_ENTRY
+        sigma = decision.extra.get("crossing_sigma_m")
+        if sigma is None:
+            return None
+        sx, sz = (math.inf if s is None else s for s in sigma)
+        return None if self._inside_mouth(decision.x_m, decision.z_m, sx, sz) else MOUTH_DOUBT
+
+    def _inside_mouth(self, x_m: float, z_m: float, sigma_x_m: float,
+                      sigma_z_m: float) -> bool:
+        # A crossing centre ``K_SIGMA`` standard errors inside the posts and under the bar on
+        # the plane ``y = r`` (one camera along the line, its depth across the posts unknown,
+        # may put it round the post, into the side netting).
+        r = self.goal.ball_radius_m
+        return bool(abs(x_m) + K_SIGMA * sigma_x_m <= self.goal.outer_half_width_m - r
+                    and z_m + K_SIGMA * sigma_z_m <= self.goal.top_m - r)
 
     def _entered_between(self, track: Track, index: int, decision: Decision) -> bool:
         """Whether a segment that began inside the goal (by its fit) was entered through the
@@ -462,29 +481,14 @@ class Judge:
         w = (r - pa[1]) / (pb[1] - pa[1])
         c = pa + w * (pb - pa)
         cov = (1.0 - w) ** 2 * a.covariance + w**2 * b.covariance
-        sx, sz = math.sqrt(max(float(cov[0, 0]), 0.0)), math.sqrt(max(float(cov[2, 2]), 0.0))
-        inner = self.goal.outer_half_width_m - r
-        if abs(c[0]) + K_SIGMA * sx > inner or c[2] + K_SIGMA * sz > self.goal.top_m - r:
+        if not self._inside_mouth(float(c[0]), float(c[2]), math.sqrt(max(cov[0, 0], 0.0)),
+                                  math.sqrt(max(cov[2, 2], 0.0))):
             return False
         # (The crossing reported stays the later segment's first point, its fit's: two raw
         # points place it no better.)
         decision.extra.pop("crossing_observed", None)
         decision.extra["crossing_at_contact"] = [index - 1, index]
         return True
-
-    def _crossing_in_doubt(self, decision: Decision) -> bool:
-        """Whether a goal's crossing may have been outside the mouth: its centre within
-        ``K_SIGMA`` standard errors of the posts' or the bar's edge of the plane ``y = r``
-        (one camera along the line, its depth across the posts unknown: the ball may have
-        gone round the post into the side netting). A crossing seen at a contact was
-        checked where it was found."""
-        sigma = decision.extra.get("crossing_sigma_m")
-        if sigma is None or "crossing_at_contact" in decision.extra:
-            return False
-        r = self.goal.ball_radius_m
-        sx, sz = (math.inf if s is None else s for s in sigma)
-        return bool(abs(decision.x_m) + K_SIGMA * sx > self.goal.outer_half_width_m - r
-                    or decision.z_m + K_SIGMA * sz > self.goal.top_m - r)
 
     def _maybe_goal(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
         if state.goal is not None or not track.confirmed or self._cameras_disagree:
@@ -703,15 +707,10 @@ class Judge:
                               "of the line")
             decision = decision_from_fit(fit, v, frame_no, t_now, reason,
                                          earlier=list(state.fits.values()))
-            if v is Verdict.GOAL and decision.extra.get("crossing_observed") is False and \
-                    not self._entered_between(track, fit.segment, decision):
-                # Deep in the goal, but no segment crossed the line through the mouth.
+            doubt = None if v is not Verdict.GOAL else self._goal_doubt(track, fit, decision)
+            if doubt is not None:
                 v = Verdict.UNCERTAIN
-                decision = decision_from_fit(fit, v, frame_no, t_now, UNSEEN_ENTRY,
-                                             earlier=list(state.fits.values()))
-            elif v is Verdict.GOAL and self._crossing_in_doubt(decision):
-                v = Verdict.UNCERTAIN
-                decision = decision_from_fit(fit, v, frame_no, t_now, MOUTH_DOUBT,
+                decision = decision_from_fit(fit, v, frame_no, t_now, doubt,
                                              earlier=list(state.fits.values()))
             if v is Verdict.GOAL:
                 state.goal = decision
