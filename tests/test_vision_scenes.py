@@ -474,6 +474,22 @@ def _ray_cast(cam, ball_m, sun, box, ss=4):
     return img.round().astype(np.uint8), hidden / max(on_ball, 1)
 
 
+def _measured_ray_cast(cam, ball_m):
+    # The ball ray-cast at ``ball_m`` (a box of 120 px about it, lit from above) measured by
+    # a detector whose background is the same view without it, the prediction 1.8 px off and
+    # its radius known to 0.05 px (two cameras): its blob, its centre's error (px) and the
+    # share of the ball the frame hides.
+    u, v = project(cam, ball_m[None])[0]
+    r = pinhole_radius_px(cam, ball_m, R)
+    box = (int(u) - 60, int(v) - 60, int(u) + 60, int(v) + 60)
+    sun = (0.4, -0.3, 0.8)
+    det = BallDetector(cam, GOAL)
+    det.initialise([_frame(_ray_cast(cam, None, sun, box)[0])] * 3)
+    img, share = _ray_cast(cam, ball_m, sun, box)
+    b = det.measure(_frame(img), u + 1.5, v - 1.0, 30.0, r, radius_sigma_px=0.05)
+    return b, math.hypot(b.u - u, b.v - v), share
+
+
 @pytest.mark.parametrize("offset_radii, height_m, hidden_share", [
     (0.9, 1.0, (0.25, 0.4)), (0.6, 1.0, (0.45, 0.6)), (0.3, 1.0, (0.6, 0.75)),
     (0.45, 2.0, (0.5, 0.7))])
@@ -494,17 +510,8 @@ def test_detector_places_a_ball_behind_the_near_post_by_the_arc_it_sees(
     ray = (post - c) / np.linalg.norm(post - c)
     across = np.cross(ray, (0.0, 0.0, 1.0))
     ball = post + 1.5 * ray + offset_radii * R * across / np.linalg.norm(across)
-    u, v = project(cam, ball[None])[0]
-    r = pinhole_radius_px(cam, ball, R)
-    box = (int(u) - 60, int(v) - 60, int(u) + 60, int(v) + 60)
-    sun = (0.4, -0.3, 0.8)
-    det = BallDetector(cam, GOAL)
-    det.initialise([_frame(_ray_cast(cam, None, sun, box)[0])] * 3)
-    img, share = _ray_cast(cam, ball, sun, box)
+    b, error, share = _measured_ray_cast(cam, ball)
     assert hidden_share[0] < share < hidden_share[1]
-    # Predicted 1.8 px off, its radius known to 0.05 px (two cameras).
-    b = det.measure(_frame(img), u + 1.5, v - 1.0, 30.0, r, radius_sigma_px=0.05)
-    error = math.hypot(b.u - u, b.v - v)
     assert b.edge_fit and error < 0.5 and error < b.sigma_px
 
 
@@ -517,16 +524,8 @@ def test_detector_places_a_ball_behind_the_bar_before_the_far_post():
     # post's, which the ball's edge runs along. (Main: 5.4 px off, at a stated 45 px.)
     cam = camera_rig(GOAL, 2, 240.0, (1280, 720), jitter=0.0)[0]
     ball = np.array([-math.copysign(0.38, cam.centre_m[0]), -0.15, 2.30])
-    u, v = project(cam, ball[None])[0]
-    r = pinhole_radius_px(cam, ball, R)
-    box = (int(u) - 60, int(v) - 60, int(u) + 60, int(v) + 60)
-    sun = (0.4, -0.3, 0.8)
-    det = BallDetector(cam, GOAL)
-    det.initialise([_frame(_ray_cast(cam, None, sun, box)[0])] * 3)
-    img, share = _ray_cast(cam, ball, sun, box)
+    b, error, share = _measured_ray_cast(cam, ball)
     assert 0.4 < share < 0.6
-    b = det.measure(_frame(img), u + 1.5, v - 1.0, 30.0, r, radius_sigma_px=0.05)
-    error = math.hypot(b.u - u, b.v - v)
     assert b.edge_fit and error < 0.5 and error < b.sigma_px
 
 
