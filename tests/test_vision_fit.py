@@ -287,14 +287,15 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
     R = GOAL.ball_radius_m
     cov = np.eye(3) * 0.004**2
 
-    def judged(before, after):
-        # ``before``, ``after``: (t, x, y, z) rows of the two segments' points.
+    def judged(before, after, cameras=(0, 1), crossing_sigma_m=(0.01, 0.01)):
+        # ``before``, ``after``: (t, x, y, z) rows of the two segments' points, seen by
+        # ``cameras``; the later segment's fit states its crossing to ``crossing_sigma_m``.
         judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
         monkeypatch.setattr(judge, "_fit", lambda *a, **k: None)
         track = Track(1)
         for k, (t, *p) in enumerate(list(before) + list(after)):
             track.observations.append(Observation(t, k, {}, {}, Point3(t, np.array(p), cov,
-                                                                        (0, 1)),
+                                                                        cameras),
                                                   int(k >= len(before))))
         n = len(before)
         track.segments = [Segment(0, 0, n - 1, closed=True),
@@ -302,7 +303,8 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
         first = after[0]
         inside = _segment_fit(segment=1, observed_s=(first[0], after[-1][0]), margin_m=0.05,
                               margin_sigma_m=0.005, crossing_t_s=first[0],
-                              crossing_m=np.array(first[1:]), crossing_sigma_m=(0.01, 0.01))
+                              crossing_m=np.array(first[1:]),
+                              crossing_sigma_m=crossing_sigma_m)
         state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True,
                                                        deepest_raw=(0.05, 0.005, 0.5, 5)))
         state.fits[1] = inside
@@ -321,6 +323,15 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
     (goal,), _ = judged(before, after)
     assert goal.verdict is Verdict.GOAL and goal.extra["crossing_at_contact"] == [0, 1]
     assert goal.x_m == pytest.approx(2.68) and goal.z_m == pytest.approx(R)
+    # The same seen by one camera along the line: its points lie where the track's
+    # prediction put them along its rays, and the later part's fit, from the ball's size,
+    # places it to 1.9 m across the posts (a 60 fps clip's shot, benchmarks/README.md): it
+    # may have gone round the post.
+    early, (last,) = judged(before, after, cameras=(0,), crossing_sigma_m=(1.9, 0.8))
+    assert early == [] and last.verdict is Verdict.UNCERTAIN and last.reason == UNSEEN_ENTRY
+    # (Placed to 5 cm by the same fit, it is the goal it was.)
+    (goal,), _ = judged(before, after, cameras=(0,), crossing_sigma_m=(0.05, 0.02))
+    assert goal.verdict is Verdict.GOAL and goal.extra["crossing_at_contact"] == [0, 1]
     # The same beside the post (x = 3.8 m: round the frame, into the side netting): none.
     shift = np.array([0.0, 1.12, 0.0, 0.0])
     early, (last,) = judged([tuple(np.add(p, shift)) for p in before],
@@ -745,3 +756,64 @@ def test_a_closed_segment_followed_to_its_contact_stops_at_the_ground():
     deepest = float(np.max(GOAL.box_depth_m(path.position_m[before])))
     assert np.isfinite(fit.margin_sigma_m)
     assert abs(fit.margin_m - deepest) < 4 * fit.margin_sigma_m + 0.002
+
+
+def _lone_flight_window(radius_factor, n_frames):
+    # A shot into the top of the goal seen by the oblique camera alone (the other's view of
+    # the ball lost), every blob ``radius_factor`` of the ball's size (shading, blur and
+    # compression shrink it alike in every frame) with 3 % scatter: the tracker's points at
+    # the depths those sizes give. Ends ``n_frames`` frames after the whole ball crossed.
+    from types import SimpleNamespace
+
+    from vision import Blob
+    from vision._reconstruct import point_from_size
+    from vision._track import Observation
+
+    cams = _cams()
+    cam = cams[1]
+    y0 = np.array([-1.0, -9.0, 1.2, -1.0, 15.0, 3.5, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=1.0)
+    truth = law10_truth(path, GOAL)
+    assert truth.goal and truth.crossing_m[2] > 1.0
+    times = truth.crossing_t_s + np.arange(-60, n_frames) / 240.0
+    rng = np.random.default_rng(5)
+    window = []
+    for i, t in enumerate(times):
+        p = path.position_at(np.array([t]))
+        u, v = project(cam, p)[0] + rng.normal(0.0, 0.3, 2)
+        r = radius_factor * cam.focal_px * 0.11 / float(p[0] @ cam.R[2] + cam.tvec[2])
+        blob = Blob(u, v, r * (1 + rng.normal(0.0, 0.03)), 0.0, 0.0, 380.0, 1.0, 90.0,
+                    False, False, 0.3)
+        window.append(Observation(t, i, {1: blob}, {1: t}, point_from_size(cam, 1, blob,
+                                                                           0.11, t)))
+    return SimpleNamespace(id=1, segment_points=lambda k: window), truth, cams
+
+
+def test_a_lone_cameras_flight_is_scaled_by_gravity_not_by_a_shrunken_blob():
+    # Every blob 0.8 of the ball: the sizes put the flight 1.25 times as far up the rays,
+    # where it skims the ground. The common factor of the sizes is the fit's to find, so
+    # gravity's curvature scales the path: the crossing where the ball crossed, in the
+    # air, not a roll along the ground 2 m away (an MPEG-4 clip's shot, benchmarks/README.md).
+    track, truth, cams = _lone_flight_window(0.8, 12)
+    assert np.median([o.point.position_m[2] for o in track.segment_points(0)]) < 0.5
+    fit = SegmentFitter(cams, GOAL, "football").fit(track, 0, closed=False)
+    assert not fit.rolling
+    error = np.asarray(fit.crossing_m)[[0, 2]] - np.asarray(truth.crossing_m)[[0, 2]]
+    assert np.all(np.abs(error) < 3 * np.asarray(fit.crossing_sigma_m))
+    # (Gravity's scale is known to a few per cent, a vertical Magnus force held only by its
+    # prior: 0.8 m at 12 m here; the roll put the crossing 3 m off.)
+    assert np.hypot(*error) < 1.0
+
+
+def test_a_lone_cameras_short_window_does_not_rule_out_the_air():
+    # The same shot seen over 6 frames about its crossing (25 ms): gravity moves it less than
+    # a pixel, so the images cannot tell the roll its sizes suggest from the flight it is; a
+    # roll is then no ball known to be on the ground, and its margin's error holds the
+    # depth's scale.
+    # (The roll explains the images to 0.3 px, its ball 0.38 m short of the line: main said
+    # so to 1 cm, of a ball 0.19 m past it.)
+    track, truth, cams = _lone_flight_window(0.8, 3)
+    window = track.segment_points(0)[-6:]
+    track.segment_points = lambda k: window
+    fit = SegmentFitter(cams, GOAL, "football").fit(track, 0, closed=False)
+    assert fit.margin_m + 3 * fit.margin_sigma_m > 0.0

@@ -57,6 +57,10 @@ LONE_DEPTH_SCALES = (0.6, 0.75, 0.9, 1.1, 1.3, 1.6)
 # A fit within this RMS image residual explains the images (good fits of rendered clips
 # leave 0.4-1.2 px: benchmarks/README.md), px.
 LONE_GROUND_RMS_PX = 1.5
+# How much worse (chi-square) a lone camera's flight must explain a segment's images than its
+# roll does for the ball to be on the ground without doubt: 3 standard deviations of one
+# degree of freedom.
+LONE_FLIGHT_CHI2_EXCESS = 9.0
 
 
 @dataclass
@@ -273,6 +277,7 @@ class SegmentFitter:
                                k_start.velocity_mps + k_start.acceleration_mps2
                                * (t_ref - k_start.t_s))
         best = None
+        flight_chi2 = None
         for rolling in models:
             fitter = self.ground if rolling else self.air
             p0, v0 = starts[rolling]
@@ -284,6 +289,7 @@ class SegmentFitter:
                 span = (r.grid_t_s >= 0.0) & (r.grid_t_s <= window[-1].t_s - t_ref)
                 if np.min(r.grid_state[span, 2]) < self.goal.ball_radius_m - 0.03:
                     score = math.inf
+                flight_chi2 = score if math.isinf(score) else float(r.chi2)
             if best is None or score < best[0]:
                 best = (score, rolling, r)
         _, rolling, r = best
@@ -295,7 +301,12 @@ class SegmentFitter:
         # a ball rolling from the first on the ground (one in the air on the same rays would
         # fall, not roll along a line). After a flight the ball may as well be in the net:
         # slow enough, anything fits a roll.
-        on_ground = rolling and fit.rms_px <= LONE_GROUND_RMS_PX and not after_flight
+        # That needs the flight to be ruled out by the images, not by its extra unknowns:
+        # over a short window gravity's drop is below a pixel, and a ball in the air up the
+        # same rays explains them as well.
+        on_ground = (rolling and fit.rms_px <= LONE_GROUND_RMS_PX and not after_flight
+                     and (flight_chi2 is None
+                          or flight_chi2 - float(r.chi2) >= LONE_FLIGHT_CHI2_EXCESS))
         if use_size and not on_ground:
             fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling)
         fit.at_rest = rolling and at_rest(window)

@@ -45,6 +45,10 @@ SPIN_PRIOR_RADPS = 30.0
 # Rolling resistance: 0.1 ± 0.05 (see vision._motion).
 ROLLING_PRIOR = 0.05
 HUBER_DELTA = 3.0
+# The measured/true radius of a followed ball over a segment: its median runs 0.75-0.9 by
+# frame rate (benchmarks/README.md, the detector lines); mean and 1 sigma of the prior that
+# holds the common factor when a segment's sizes hardly constrain it.
+RADIUS_FACTOR_PRIOR = (0.85, 0.2)
 # A blob centre's bias, the same in every frame of one camera over a segment, as a fraction
 # of the ball's radius (1 sigma per image axis): the followed ball's centres in the air are
 # pulled towards its lit side by a median 0.015-0.023 radii per camera and clip, RMS
@@ -245,7 +249,17 @@ class TrackFitter(eqx.Module):
         r_uv = (obs.uv_px - uv) / obs.sigma_px[:, None]
         finite_r = jnp.isfinite(obs.sigma_radius_px)
         sig_r = jnp.where(finite_r, obs.sigma_radius_px, 1.0)
-        r_rad = jnp.where(finite_r, (obs.radius_px - radius) / sig_r, 0.0)
+        # A blob's radius is biased by the same factor in every frame of a segment (shading,
+        # blur and compression shrink it by 10-25 %: benchmarks/README.md), so the sizes give
+        # the ratios of the depths well but their scale only loosely: the common factor is
+        # solved for (least squares, shrunk towards its typical value) and only the scatter
+        # about it is a residual. The scale along the rays is then gravity's (in the air) or
+        # the ground's (rolling).
+        w_r = jnp.where(finite_r & obs.mask, 1.0 / sig_r**2, 0.0)
+        size_factor = ((jnp.sum(w_r * obs.radius_px * radius)
+                        + RADIUS_FACTOR_PRIOR[0] / RADIUS_FACTOR_PRIOR[1] ** 2)
+                       / (jnp.sum(w_r * radius * radius) + 1.0 / RADIUS_FACTOR_PRIOR[1] ** 2))
+        r_rad = jnp.where(finite_r, (obs.radius_px - size_factor * radius) / sig_r, 0.0)
         res = jnp.concatenate([r_uv, r_rad[:, None]], axis=1)
         return jnp.where(obs.mask[:, None], res, 0.0), grid, rate
 

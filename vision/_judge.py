@@ -481,8 +481,15 @@ class Judge:
         w = (r - pa[1]) / (pb[1] - pa[1])
         c = pa + w * (pb - pa)
         cov = (1.0 - w) ** 2 * a.covariance + w**2 * b.covariance
-        if not self._inside_mouth(float(c[0]), float(c[2]), math.sqrt(max(cov[0, 0], 0.0)),
-                                  math.sqrt(max(cov[2, 2], 0.0))):
+        sx, sz = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[2, 2], 0.0))
+        if len(set(a.cameras) | set(b.cameras)) == 1:
+            # One camera's points lie where the track's prediction put them along its rays;
+            # how far along them is known no better than the fit of the later part says
+            # (its crossing's error holds the depth's scale: the ball's size, or gravity).
+            fsx, fsz = decision.extra.get("crossing_sigma_m") or (math.inf, math.inf)
+            sx, sz = max(sx, math.inf if fsx is None else fsx), max(
+                sz, math.inf if fsz is None else fsz)
+        if not self._inside_mouth(float(c[0]), float(c[2]), sx, sz):
             return False
         # (The crossing reported stays the later segment's first point, its fit's: two raw
         # points place it no better.)
