@@ -666,7 +666,10 @@ def _judge_loop(args, calib, sources) -> int:
     if args.json:
         print(json.dumps(summary), flush=True)
     else:
-        print(f"{'GOAL' if goal else 'no goal'}: {len(judge.decisions)} decision(s), "
+        # (No goal given is not a ball known to have stayed out: an uncertain play says so.)
+        doubt = any(d.verdict.value == "uncertain" for d in judge.decisions)
+        head = "GOAL" if goal else "no goal given (uncertain)" if doubt else "no goal"
+        print(f"{head}: {len(judge.decisions)} decision(s), "
               f"{frames} frames from {len(sources)} camera(s) at "
               f"{summary['processing_fps']:.0f} instants/s", flush=True)
     output.close()
