@@ -54,10 +54,11 @@ def worker(clip: Path) -> dict:
 
 def _timed(decisions: list, cpu: list[float], call, *args) -> None:
     # One call of a judge: its decisions kept, its CPU (the thread's, the process's) added.
-    t0, p0 = time.thread_time(), time.process_time()
+    t0, p0, w0 = time.thread_time(), time.process_time(), time.perf_counter()
     decisions.extend(call(*args))
     cpu[0] += time.thread_time() - t0
     cpu[1] += time.process_time() - p0
+    cpu[2] += time.perf_counter() - w0
 
 
 def alone(base: Path, clips: list[Path]) -> None:
@@ -87,7 +88,7 @@ def alone(base: Path, clips: list[Path]) -> None:
                for tr in judge.tracker.history for o in tr.observations]
         return [d.to_json() for d in decisions], obs
 
-    totals = {name: [0.0, 0.0] for name in modules}
+    totals = {name: [0.0, 0.0, 0.0] for name in modules}
     instants = same = 0
     for clip in clips:
         vision, _, video = modules["this"]
@@ -101,15 +102,15 @@ def alone(base: Path, clips: list[Path]) -> None:
         for name, (package, judge_module, _) in modules.items():
             judges[name] = judge_module.Judge(package.load_calibration(clip / "calib.json"))
             judges[name].fitter.warm_up()
-            decisions[name], cpu[name] = [], [0.0, 0.0]
+            decisions[name], cpu[name] = [], [0.0, 0.0, 0.0]
 
         for i, group in enumerate(groups):
             for name in (("base", "this") if i % 2 == 0 else ("this", "base")):
                 _timed(decisions[name], cpu[name], judges[name].feed, group)
         for name in modules:
             _timed(decisions[name], cpu[name], judges[name].finish)
-            totals[name][0] += cpu[name][0]
-            totals[name][1] += cpu[name][1]
+            for i in range(3):
+                totals[name][i] += cpu[name][i]
         alike = judged(judges["base"], decisions["base"]) == \
             judged(judges["this"], decisions["this"])
         same += alike
@@ -118,14 +119,17 @@ def alone(base: Path, clips: list[Path]) -> None:
         print(f"{clip.name:30s} judging thread base {1000 * cpu['base'][0] / n:.3f} this "
               f"{1000 * cpu['this'][0] / n:.3f} ms/instant (ratio "
               f"{cpu['this'][0] / cpu['base'][0]:.3f}); process {1000 * cpu['base'][1] / n:.3f}"
-              f" / {1000 * cpu['this'][1] / n:.3f}; {'the same' if alike else 'DIFFERENT'} "
+              f" / {1000 * cpu['this'][1] / n:.3f}; wall {1000 * cpu['base'][2] / n:.3f} / "
+              f"{1000 * cpu['this'][2] / n:.3f}; {'the same' if alike else 'DIFFERENT'} "
               f"(load {os.getloadavg()[0]:.1f})", flush=True)
         del groups
     b, t = totals["base"], totals["this"]
     print(f"\n== {len(clips)} clips, {instants} instants ==\njudging thread: base "
           f"{1000 * b[0] / instants:.3f}, this {1000 * t[0] / instants:.3f} ms CPU per instant, "
           f"ratio {t[0] / b[0]:.3f}; the process within those calls: {1000 * b[1] / instants:.3f}"
-          f" / {1000 * t[1] / instants:.3f} ms, ratio {t[1] / b[1]:.3f}; every observation and "
+          f" / {1000 * t[1] / instants:.3f} ms, ratio {t[1] / b[1]:.3f}; wall "
+          f"{1000 * b[2] / instants:.3f} / {1000 * t[2] / instants:.3f} ms, ratio "
+          f"{t[2] / b[2]:.3f}; every observation and "
           f"decision the same on {same}/{len(clips)} clips")
 
 

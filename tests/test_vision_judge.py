@@ -428,3 +428,34 @@ def test_container_rate_and_image_sequences(clips, capsys, tmp_path):
             image_sequence(bad)
     code, _, err = judge(capsys, clip, videos=[folders[0], folders[1]])
     assert code == 2 and "image 10 of the sequence is missing" in one_error(err)
+
+
+def test_one_decoding_thread_gives_the_frame_threads_pixels(clips):
+    # A file source decodes each video on one thread: every plane of every frame the same as
+    # FFmpeg's frame-threaded decoding gives it (the judge's CPU, not its pixels, changes).
+    import av
+
+    from vision import FileSource
+
+    clip = clips["goal"]
+    calib = load_calibration(clip / "calib.json")
+    for k, cam in enumerate(calib.cameras):
+        source = FileSource(clip / f"{cam.name}.mp4", cam, k)
+        assert source.stream.thread_count == 1
+        ours = []
+        while (frame := source.next(timeout=30.0)) is not None:
+            ours.append((frame.y.copy(), frame.u.copy(), frame.v.copy()))
+        assert source.error is None
+        source.close()
+        with av.open(str(clip / f"{cam.name}.mp4")) as container:
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"
+            theirs = [f.to_ndarray() for f in container.decode(stream)]
+        assert len(ours) == len(theirs) > 20
+        h, w = ours[0][0].shape
+        for (y, u, v), planar in zip(ours, theirs, strict=True):
+            # (yuv420p as one array: the luma rows, then the chroma planes' rows.)
+            flat = planar.reshape(-1)
+            assert np.array_equal(flat[: h * w].reshape(h, w), y)
+            assert np.array_equal(flat[h * w: h * w + u.size].reshape(u.shape), u)
+            assert np.array_equal(flat[h * w + u.size:].reshape(v.shape), v)

@@ -111,7 +111,12 @@ class FileSource:
             self.container.close()
             raise VideoError(f"video {path}: has no video stream")
         self.stream = self.container.streams.video[0]
-        self.stream.thread_type = "AUTO"
+        # One decoding thread per video (each video has its own already): FFmpeg's frame
+        # threads (``AUTO``: three a video on two cores) cost a fifth more CPU a frame for
+        # the same pixels (its decoders are exact whatever the threading), CPU the judge's
+        # threads need (benchmarks/README.md, "One decoding thread a video").
+        self.stream.thread_type = "NONE"
+        self.stream.thread_count = 1
         ctx = self.stream.codec_context
         width, height = ctx.width, ctx.height
         if width <= 0 or height <= 0:
