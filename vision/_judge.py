@@ -108,7 +108,7 @@ def segments_join(before: list, after: list, radius_m: float) -> bool:
     return length - speed * gap <= 5.0 * sigma + 0.05
 
 
-DISAGREE = "the cameras disagree (out of sync or miscalibrated)"
+DISAGREE = "the cameras disagree (out of sync, miscalibrated, or a video too poor)"
 MOUTH_DOUBT = ("in the goal, but where it crossed the line is not known well enough to tell it "
                "passed between the posts and under the bar")
 UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line between the posts "
@@ -758,9 +758,13 @@ class Judge:
                     "rig's")
         rejects = self.tracker.ray_rejects
         if self._cameras_disagree:
-            return (f"the cameras disagree about the ball's position: at {rejects} instants "
-                    f"every camera saw a ball whose rays miss the others': the streams are out "
-                    f"of sync (check t0 and fps) or a camera's calibration is wrong")
+            # (Sporadic misses are also what blobs that are not the ball give, in a video too
+            # poor to tell them apart.)
+            return (f"the cameras disagree about the ball's position: at {rejects} of "
+                    f"{self.instants} instants every camera saw a ball whose rays miss the "
+                    f"others': the streams are out of sync (check t0 and fps), a camera's "
+                    f"calibration is wrong, or a video is too poor to tell the ball from other "
+                    f"things (heavy compression, low light)")
         gaps, expected = [], []
         for track in self.tracker.history:
             for o in track.observations:
