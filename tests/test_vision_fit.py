@@ -323,6 +323,12 @@ def test_a_goal_needs_its_path_seen_entering_through_the_mouth(monkeypatch):
     (goal,), _ = judged(before, after)
     assert goal.verdict is Verdict.GOAL and goal.extra["crossing_at_contact"] == [0, 1]
     assert goal.x_m == pytest.approx(2.68) and goal.z_m == pytest.approx(R)
+    assert goal.extra["crossing_sigma_m"] == [0.01, 0.01]
+    # The later part's fit says where its path began to 1 mm, but the ball crossed between
+    # the two points either side of the line, each known to 4 mm: the crossing's error is
+    # theirs, interpolated (about 3 mm), not the fit's.
+    (goal,), _ = judged(before, after, crossing_sigma_m=(0.001, 0.001))
+    assert all(0.0025 < s < 0.004 for s in goal.extra["crossing_sigma_m"])
     # The same seen by one camera along the line: its points lie where the track's
     # prediction put them along its rays, and the later part's fit, from the ball's size,
     # places it to 1.9 m across the posts (a 60 fps clip's shot, benchmarks/README.md): it

@@ -492,7 +492,14 @@ class Judge:
         if not self._inside_mouth(float(c[0]), float(c[2]), sx, sz):
             return False
         # (The crossing reported stays the later segment's first point, its fit's: two raw
-        # points place it no better.)
+        # points place it no better. But the ball crossed somewhere between them, so its error
+        # is no less than theirs: the fit's, of a path begun past the line, says only where
+        # that path began.)
+        fit_sigma = decision.extra.get("crossing_sigma_m")
+        if fit_sigma is not None:
+            decision.extra["crossing_sigma_m"] = [
+                None if f is None else round(max(f, s), 4)
+                for f, s in zip(fit_sigma, (sx, sz), strict=True)]
         decision.extra.pop("crossing_observed", None)
         decision.extra["crossing_at_contact"] = [index - 1, index]
         return True
