@@ -287,9 +287,11 @@ class SegmentFitter:
             if not rolling and len(models) > 1:
                 # A flight through the ground is no ball's: the ground model is kept then.
                 span = (r.grid_t_s >= 0.0) & (r.grid_t_s <= window[-1].t_s - t_ref)
-                if np.min(r.grid_state[span, 2]) < self.goal.ball_radius_m - 0.03:
+                through_ground = (np.min(r.grid_state[span, 2])
+                                  < self.goal.ball_radius_m - 0.03)
+                if through_ground:
                     score = math.inf
-                flight_chi2 = score if math.isinf(score) else float(r.chi2)
+                flight_chi2 = math.inf if through_ground else float(r.chi2)
             if best is None or score < best[0]:
                 best = (score, rolling, r)
         _, rolling, r = best

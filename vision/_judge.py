@@ -116,6 +116,14 @@ UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line bet
                 "not seen")
 
 
+def _sigmas(sigma) -> tuple[float, float]:
+    # A crossing's stated errors ``(x, z)``, m: inf for one not known.
+    if sigma is None:
+        return math.inf, math.inf
+    sx, sz = (math.inf if s is None else s for s in sigma)
+    return sx, sz
+
+
 class Judge:
     """Judges a stream of synchronised frames.
 
@@ -440,8 +448,8 @@ class Judge:
         sigma = decision.extra.get("crossing_sigma_m")
         if sigma is None:
             return None
-        sx, sz = (math.inf if s is None else s for s in sigma)
-        return None if self._inside_mouth(decision.x_m, decision.z_m, sx, sz) else MOUTH_DOUBT
+        return (None if self._inside_mouth(decision.x_m, decision.z_m, *_sigmas(sigma))
+                else MOUTH_DOUBT)
 
     def _inside_mouth(self, x_m: float, z_m: float, sigma_x_m: float,
                       sigma_z_m: float) -> bool:
@@ -482,20 +490,19 @@ class Judge:
         c = pa + w * (pb - pa)
         cov = (1.0 - w) ** 2 * a.covariance + w**2 * b.covariance
         sx, sz = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[2, 2], 0.0))
+        fit_sigma = decision.extra.get("crossing_sigma_m")
         if len(set(a.cameras) | set(b.cameras)) == 1:
             # One camera's points lie where the track's prediction put them along its rays;
             # how far along them is known no better than the fit of the later part says
             # (its crossing's error holds the depth's scale: the ball's size, or gravity).
-            fsx, fsz = decision.extra.get("crossing_sigma_m") or (math.inf, math.inf)
-            sx, sz = max(sx, math.inf if fsx is None else fsx), max(
-                sz, math.inf if fsz is None else fsz)
+            fsx, fsz = _sigmas(fit_sigma)
+            sx, sz = max(sx, fsx), max(sz, fsz)
         if not self._inside_mouth(float(c[0]), float(c[2]), sx, sz):
             return False
         # (The crossing reported stays the later segment's first point, its fit's: two raw
         # points place it no better. But the ball crossed somewhere between them, so its error
         # is no less than theirs: the fit's, of a path begun past the line, says only where
         # that path began.)
-        fit_sigma = decision.extra.get("crossing_sigma_m")
         if fit_sigma is not None:
             decision.extra["crossing_sigma_m"] = [
                 None if f is None else round(max(f, s), 4)
