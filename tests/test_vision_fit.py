@@ -823,3 +823,51 @@ def test_a_lone_cameras_short_window_does_not_rule_out_the_air():
     track.segment_points = lambda k: window
     fit = SegmentFitter(cams, GOAL, "football").fit(track, 0, closed=False)
     assert fit.margin_m + 3 * fit.margin_sigma_m > 0.0
+
+
+def test_a_segment_whose_latest_window_fails_is_fitted_where_it_passed_the_goal():
+    # A wide shot 0.3 m outside the post flies on behind the goal and bounces there, three
+    # frames before the track's segment ends (too few to split off). The segment's fit is of
+    # its latest 0.3 s, which holds the bounce: no path explains it, and the ball's pass by
+    # the goal, 0.4 s earlier, is not in it. Where it came nearest the goal is one camera's
+    # point (the other lost the ball there: its depth is 0.39 m uncertain), so without a fit
+    # there the play was uncertain (the stand rig's wide shot, benchmarks/README.md). The
+    # window about that pass is fitted instead: no goal, its margin where the ball passed.
+    from vision import Blob
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Verdict
+    from vision._judge import Judge, _TrackState
+    from vision._reconstruct import triangulate_blobs
+    from vision._track import Observation, Segment, Track
+
+    cams = _cams()
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(cams, GoalSpec("football", 7.32, 2.44, 0.12), R))
+    y0 = np.array([-4.1, -5.0, 0.9, 0.0, 16.0, 3.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=1.0)
+    truth = law10_truth(path, GOAL)
+    t_bounce = min(t for t, surface in path.contacts if surface == "ground")
+    assert not truth.goal and -0.5 < truth.margin_m < -0.3
+    times = np.arange(0.0, t_bounce + 3.5 / FPS, 1.0 / FPS)
+    rng = np.random.default_rng(3)
+    track = Track(1)
+    for i, t in enumerate(times):
+        p = path.position_at(np.array([t]))
+        blobs = {}
+        for k, cam in enumerate(cams):
+            u, v = project(cam, p)[0] + rng.normal(0.0, 0.3, 2)
+            r = cam.focal_px * R / float(p[0] @ cam.R[2] + cam.tvec[2])
+            blobs[k] = Blob(u, v, r, 0.0, 0.0, 3.1 * r * r, 1.0, 90.0, False, False, 0.3)
+        point = triangulate_blobs(cams, blobs, t)
+        track.observations.append(Observation(t, i, blobs, {0: t, 1: t}, point, 0))
+    track.segments = [Segment(0, 0, len(times) - 1, closed=True)]
+    state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True))
+    depth = GOAL.box_depth_m(path.position_at(times))
+    i_near = int(np.argmax(depth))
+    state.deepest_raw = (float(depth[i_near]), 0.39, float(times[i_near]), i_near)
+    state.deepest_point = path.position_at(times[i_near:i_near + 1])[0]
+    latest = judge._fit(track, 0, closed=True)
+    assert not np.isfinite(latest.margin_sigma_m)
+    (d,) = judge._finalise(track, state, None)
+    assert d.verdict is Verdict.NO_GOAL and np.isfinite(d.uncertainty_m)
+    assert abs(d.margin_m - truth.margin_m) < 3 * d.uncertainty_m + 0.002

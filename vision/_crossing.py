@@ -188,7 +188,8 @@ class SegmentFitter:
             jax.block_until_ready(fit_segment(fitter, theta, self.aero, self.stack, obs).theta)
 
     def fit(self, track: Track, segment: int, *, closed: bool,
-            after_flight: bool = False, knot=None, end_knot=None) -> SegmentFit | None:
+            after_flight: bool = False, knot=None, end_knot=None,
+            until_s: float | None = None) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -201,6 +202,9 @@ class SegmentFitter:
                 segment happened (see :func:`contact_knot`), or None.
             end_knot: the same for the contact that ended it, by the next segment's fit
                 (see :func:`contact_knot_back`), or None.
+            until_s: fit the window that ends at the last observation at or before this time,
+                s (the segment's part nearest the goal; its path then ends there), or None
+                for the latest.
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -209,6 +213,11 @@ class SegmentFitter:
             self.wait_ready()
             self.wait_ready = None
         obs = track.segment_points(segment)
+        if until_s is not None:
+            obs = [o for o in obs if o.t_s <= until_s + 1e-9]
+            closed, end_knot = False, None
+            if not obs:
+                return None
         t_last = obs[-1].t_s
         window = [o for o in obs if o.t_s >= t_last - self.window_s]
         if len(window) < 3:

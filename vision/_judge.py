@@ -363,7 +363,7 @@ class Judge:
         return parts
 
     def _fit(self, track: Track, segment: int, closed: bool,
-             end_knot=None) -> SegmentFit | None:
+             end_knot=None, until_s: float | None = None) -> SegmentFit | None:
         start = time.perf_counter()
         # Whether the ball may have been in the air just before (unless the segment before
         # it was a roll that explains its images, or there was none).
@@ -372,7 +372,8 @@ class Judge:
                   and before.rms_px <= LONE_GROUND_RMS_PX)
         fit = self.fitter.fit(track, segment, closed=closed,
                               after_flight=segment > 0 and not rolled,
-                              knot=self._knot(track, segment, before), end_knot=end_knot)
+                              knot=self._knot(track, segment, before), end_knot=end_knot,
+                              until_s=until_s)
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
         if fit is not None:
@@ -625,6 +626,28 @@ class Judge:
                 state.fits[k] = old
             # (The successor's own fit is not redone: its start was pinned when it was fitted.)
 
+    def _refit_nearest(self, track: Track, state: _TrackState) -> None:
+        # A segment's fit is of its latest window. One that holds nothing (a contact in its
+        # last frames, too few to split off: a wide shot's bounce far behind the goal) says
+        # nothing of where the ball passed the goal; where the segment came nearest the goal
+        # box more than half a window before its end, the window about that point is fitted
+        # instead, and kept where that fit holds.
+        half = 0.5 * self.fitter.window_s
+        for k in sorted(state.fits):
+            if math.isfinite(state.fits[k].margin_sigma_m) or k >= len(track.segments):
+                continue
+            obs = track.segment_points(k)
+            if len(obs) < 6:
+                continue
+            depth = self.goal.box_depth_m(np.array([o.point.position_m for o in obs]))
+            t_near = obs[int(np.argmax(depth))].t_s
+            if obs[-1].t_s - t_near <= half:
+                continue
+            old = state.fits[k]
+            fit = self._fit(track, k, closed=False, until_s=t_near + half)
+            if fit is None or not math.isfinite(fit.margin_sigma_m):
+                state.fits[k] = old
+
     def _decides(self, track: Track, fit: SegmentFit) -> bool:
         # A segment that cannot be the ball of the segment after it, seen by fewer cameras
         # than that one: another object (a head, a hand, a second ball) that the track
@@ -666,6 +689,7 @@ class Judge:
                     self._fit(track, part, closed=True)
                 done.add(track.segments[part].first)
         self._pin_ends(track, state)
+        self._refit_nearest(track, state)
         frame_no = self.last_frame if frame is None else frame.index
         t_now = self.last_t_s if frame is None else frame.t_s
         fit = best_fit([f for f in state.fits.values() if self._decides(track, f)])
