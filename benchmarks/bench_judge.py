@@ -64,6 +64,12 @@ SEED_KICKS = [(6.5, 0.56, 11.6, False), (8.0, 0.96, 8.3, True), (1.0, 0.33, 3.0,
               (3.5, 0.17, 20.6, False)]
 
 
+# The kicks of the three- and four-camera groups: (family, seed) of 2cam-240 entries.
+MULTI_KICKS = [("shot", 1201), ("shot", 3001), ("wide", 501), ("post", 502), ("bar", 501),
+               ("lob", 502), ("stopped", 702), ("stopped", 705), ("cleared", 801),
+               ("cleared", 802)]
+
+
 def plan(quick: bool):
     """The clips: (group, family, seed, kwargs, decoys).
 
@@ -88,6 +94,14 @@ def plan(quick: bool):
     for k, m in enumerate([-0.06, -0.03, 0.03, 0.06]):
         out.append((("2cam-240", "cleared", 800 + k, dict(margin_m=m, **two), False),
                     k in (0, 3)))
+    # Rigs of three and four cameras (``camera_rig``: the third behind the goal, seeing the
+    # mouth through the net, the fourth along the line from the other side), on kicks of
+    # every family; none in the quick sample.
+    by_seed = {(fam, seed): (kw, decoys) for (_, fam, seed, kw, decoys), _ in out}
+    for n in (3, 4):
+        for fam, seed in MULTI_KICKS:
+            kw, decoys = by_seed[(fam, seed)]
+            out.append(((f"{n}cam-240", fam, seed, dict(kw, cams=n), decoys), False))
     one = {"cams": 1, "fps": 60.0, "image_size": size}
     for v in [10, 15, 20, 25, 30]:
         out.append((("1cam-60", "shot", 900 + v, dict(speed_mps=float(v), **one), False),
