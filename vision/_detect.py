@@ -12,6 +12,7 @@ centre is the exposure's middle, its width the ball's diameter.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -1022,6 +1023,12 @@ def difference_mad(a: np.ndarray, b: np.ndarray) -> float:
     return 0.25 * (_kth_smallest(counts, (n - 1) // 2) + _kth_smallest(counts, n // 2))
 
 
+@functools.lru_cache(maxsize=16)
+def _disc_kernel(radius_px: int) -> np.ndarray:
+    # A dilation by ``radius_px`` pixels in every direction.
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+
+
 def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
               gy0: int) -> bool:
     """Whether a blob is the background's ghost of a ball that has left (a ball at rest when
@@ -1031,7 +1038,22 @@ def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
     h, w = filled.shape
     if gy0 < 0 or gx0 < 0 or gy0 + h > frame.y.shape[0] or gx0 + w > frame.y.shape[1]:
         return False
-    ring = cv2.subtract(cv2.dilate(filled, _KERNEL5), cv2.dilate(filled, _KERNEL3))
+    # The ring round the blob lies outside the ghost's soft edge (the median of a moving
+    # ball's frames fades over a share of its radius, not over a fixed number of pixels): one
+    # to two pixels out for a blob of radius under 15 px, twice that to 25 px, and so on (a
+    # 1920x1080 camera's ghost of radius 27 px read 18 against its 1-2 px ring, 22 against a
+    # 3-6 px one: benchmarks/README.md).
+    k = max(1, int(round(math.sqrt(cv2.countNonZero(filled) / math.pi) / 10.0)))
+    if k == 1:
+        ring = cv2.subtract(cv2.dilate(filled, _KERNEL5), cv2.dilate(filled, _KERNEL3))
+    else:
+        pad = 2 * k
+        filled = cv2.copyMakeBorder(filled, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+        gx0, gy0, h, w = gx0 - pad, gy0 - pad, h + 2 * pad, w + 2 * pad
+        if gy0 < 0 or gx0 < 0 or gy0 + h > frame.y.shape[0] or gx0 + w > frame.y.shape[1]:
+            return False
+        ring = cv2.subtract(cv2.dilate(filled, _disc_kernel(2 * k)),
+                            cv2.dilate(filled, _disc_kernel(k)))
     if cv2.countNonZero(ring) < 8:
         return False
     fy, by_ = frame.y[gy0:gy0 + h, gx0:gx0 + w], bg8[0][gy0:gy0 + h, gx0:gx0 + w]
