@@ -549,3 +549,39 @@ def test_detector_does_not_place_a_lit_cap_as_the_whole_ball():
         assert math.hypot(b.u - cx, b.v - cy) < 3.0 * b.sigma_px
         if terminator > r:
             assert math.hypot(b.u - cx, b.v - cy) < 0.3 and b.edge_fit
+
+
+
+def test_a_faint_ghost_with_a_soft_edge_is_told_at_any_size():
+    # The background's ghost of a ball that was rolling when it was taken (the median of
+    # its frames): faint, its edge fading over a third of its radius. The blob (where the
+    # frame, plain grass, differs from the background by the detector's threshold) is the
+    # ghost when the background, not the frame, holds a ball-like contrast against a ring
+    # round it. That ring must lie outside the fading edge: one or two pixels out, right for
+    # a small blob, is still on the edge of a large one (a 1920x1080 camera's ghost of the
+    # ball's start, followed as the ball: benchmarks/README.md). The same faint ball in the
+    # frame, the background plain, is no ghost.
+    from vision._detect import _is_ghost
+    from vision._video import Frame
+
+    h, w = 200, 240
+    grass = np.array([90.0, 120.0, 130.0])  # Y, U, V
+    ball = np.array([117.0, 120.0, 130.0])  # a faint ghost: 27 grey levels over the grass
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    for r in (12.0, 27.0):
+        fade = np.clip((r - np.hypot(xx - 120.3, yy - 100.6)) / (0.33 * r) + 0.5, 0.0, 1.0)
+        planes = [(grass[k] + fade * (ball[k] - grass[k])).round().astype(np.uint8)
+                  for k in range(3)]
+        ghost = [planes[0], planes[1][::2, ::2].copy(), planes[2][::2, ::2].copy()]
+        plain = [np.full((h, w), grass[0], np.uint8), np.full((h // 2, w // 2), grass[1],
+                 np.uint8), np.full((h // 2, w // 2), grass[2], np.uint8)]
+        filled = (np.abs(planes[0].astype(float) - grass[0]) >= 14.0).astype(np.uint8)
+        ys, xs = np.nonzero(filled)
+        y0, x0 = ys.min() - 3, xs.min() - 3
+        box = filled[y0:ys.max() + 4, x0:xs.max() + 4].copy()
+
+        def frame(p):
+            return Frame(0, 0, 0.0, p[0], p[1], p[2], 0.0)
+
+        assert _is_ghost(frame(plain), ghost, box, x0, y0), r
+        assert not _is_ghost(frame(ghost), plain, box, x0, y0), r
