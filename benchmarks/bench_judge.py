@@ -68,14 +68,38 @@ SEED_KICKS = [(6.5, 0.56, 11.6, False), (8.0, 0.96, 8.3, True), (1.0, 0.33, 3.0,
 MULTI_KICKS = [("shot", 1201), ("shot", 3001), ("wide", 501), ("post", 502), ("bar", 501),
                ("lob", 502), ("stopped", 702), ("stopped", 705), ("cleared", 801),
                ("cleared", 802)]
+# The kicks of group 2cam-240-1080p: 2cam-240 entries rendered with 1920x1080 cameras (the
+# acceptance clips' renderer may use other image sizes); none in the quick sample.
+HD_KICKS = [("shot", 501), ("shot", 1202), ("shot", 1601), ("shot", 2501), ("shot", 3001),
+            ("shot", 3502), ("wide", 501), ("wide", 502), ("post", 501), ("post", 502),
+            ("post", 503), ("bar", 501), ("bar", 502), ("lob", 501), ("lob", 502)] + [
+    ("stopped", 700 + k) for k in range(8)] + [("cleared", 800 + k) for k in range(4)]
+HD_SIZE = (1920, 1080)
 
 
-def plan(quick: bool):
+def size_suffix(image_size) -> str:
+    """A group's name's suffix for cameras of another size than the plan's 1280x720."""
+    w, h = image_size
+    return "" if (w, h) == (1280, 720) else (f"-{h}p" if w * 9 == h * 16 else f"-{w}x{h}")
+
+
+def plan(quick: bool, size=None):
     """The clips: (group, family, seed, kwargs, decoys).
 
     ``quick`` picks a subset of the full plan, the same clips with the same seeds (a clip kept
-    with ``--keep`` by one is the same clip for the other).
+    with ``--keep`` by one is the same clip for the other). ``size`` (w, h): every group's
+    1280x720 cameras at this size instead, the groups named with its suffix
+    (`size_suffix`), group 2cam-240-1080p left out.
     """
+    if size is not None and tuple(size) != (1280, 720):
+        out = []
+        for group, fam, seed, kw, decoys in plan(quick):
+            if group.endswith(size_suffix(HD_SIZE)):
+                continue
+            if kw.get("image_size") == (1280, 720):
+                group, kw = group + size_suffix(size), dict(kw, image_size=tuple(size))
+            out.append((group, fam, seed, kw, decoys))
+        return out
     size = (1280, 720)
     two = {"cams": 2, "fps": 240.0, "image_size": size}
     out = []  # (entry, in the quick sample)
@@ -102,6 +126,10 @@ def plan(quick: bool):
         for fam, seed in MULTI_KICKS:
             kw, decoys = by_seed[(fam, seed)]
             out.append(((f"{n}cam-240", fam, seed, dict(kw, cams=n), decoys), False))
+    for fam, seed in HD_KICKS:
+        kw, decoys = by_seed[(fam, seed)]
+        out.append((("2cam-240" + size_suffix(HD_SIZE), fam, seed,
+                     dict(kw, image_size=HD_SIZE), decoys), False))
     one = {"cams": 1, "fps": 60.0, "image_size": size}
     for v in [10, 15, 20, 25, 30]:
         out.append((("1cam-60", "shot", 900 + v, dict(speed_mps=float(v), **one), False),
@@ -216,7 +244,7 @@ def build(family, seed, kwargs, decoys, rig="line"):
 
 def _is_kept(clip: Path, scene) -> bool:
     # A kept clip is reused only if it is this scene (its truth names the scene) seen by
-    # these cameras (a clip of the same kick on another rig is rendered again).
+    # these cameras (a clip of the same kick on another rig or image size is rendered again).
     truth_file = clip / "truth.json"
     if (not truth_file.exists()
             or json.loads(truth_file.read_text()).get("scene") != scene.name):
@@ -224,7 +252,7 @@ def _is_kept(clip: Path, scene) -> bool:
     kept = load_calibration(clip / "calib.json").cameras
     return len(kept) == len(scene.cameras) and all(
         np.allclose(a.centre_m, b.centre_m, atol=1e-6) and a.fps == b.fps and a.t0_s == b.t0_s
-        for a, b in zip(kept, scene.cameras, strict=True))
+        and a.image_size == b.image_size for a, b in zip(kept, scene.cameras, strict=True))
 
 
 def judge_clip(clip: Path, method: str = "lm"):
@@ -395,6 +423,16 @@ def fit_methods(clip: Path) -> dict:
     return out
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not WxH: {text!r}") from None
+    if not (64 <= w <= 3840 and 48 <= h <= 2160):
+        raise argparse.ArgumentTypeError(f"image size {w}x{h} outside 64x48 to 3840x2160")
+    return w, h
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -415,6 +453,9 @@ def main() -> int:
                          "(e.g. 240,120), side by side")
     ap.add_argument("--no-methods", action="store_true",
                     help="skip the LM against L-BFGS comparison (L-BFGS compiles for minutes)")
+    ap.add_argument("--size", type=_size, default=None, metavar="WxH",
+                    help="render the plan's 1280x720 cameras at this image size instead (e.g. "
+                         "1920x1080; the groups named with a suffix, e.g. 2cam-240-1080p)")
     ap.add_argument("--clip", type=Path, action="append", default=[],
                     help="judge and score this rendered clip (a directory with calib.json, "
                          "the videos and truth.json) instead of the plan; repeatable")
@@ -427,6 +468,7 @@ def main() -> int:
             rates = dict.fromkeys(f"{c.fps:g}" for c in calib.cameras)
             group = (f"{len(calib.cameras)}cam-{'+'.join(rates)}"
                      if "stress" not in truth["scene"] else "stress-240")
+            group += size_suffix(calib.cameras[0].image_size)
             rows.append(judge_row(clip, group, truth["scene"].split("-")[0], 0, truth["scene"],
                                   truth, len(calib.cameras), instant_rate(calib.cameras),
                                   False))
@@ -440,7 +482,7 @@ def main() -> int:
     print(f"clips in {root}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
           flush=True)
     rates = None if args.mixed is None else tuple(float(v) for v in args.mixed.split(","))
-    entries = plan(args.quick) if rates is None else mixed_plan(rates)
+    entries = plan(args.quick, args.size) if rates is None else mixed_plan(rates)
     for group, family, seed, kwargs, decoys in entries:
         if args.only and group != args.only:
             continue
