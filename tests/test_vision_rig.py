@@ -98,3 +98,23 @@ def test_either_rig_draws_the_same_random_numbers():
     assert not np.allclose(line[0].centre_m, corners[0].centre_m)
     with pytest.raises(ValueError, match="valid rigs are line, corners"):
         camera_rig(GOAL, 2, 240.0, rig="nope")
+
+
+@pytest.mark.parametrize("rig", ["line", "corners"])
+def test_a_rig_at_another_image_size_sees_the_same_view(rig):
+    # benchmarks/bench_judge.py's group 2cam-240-1080p compares the same kicks at 1920x1080
+    # and 1280x720: the same seed must give the same poses and lenses, the image scaled
+    # (a point's pixel 1.5 times as far from the image's centre, pixel centres at (w-1)/2).
+    small = camera_rig(GOAL, 2, 240.0, (1280, 720), np.random.default_rng(7), rig=rig)
+    large = camera_rig(GOAL, 2, 240.0, (1920, 1080), np.random.default_rng(7), rig=rig)
+    points = np.array([(x, y, z) for x in (-3.0, 0.0, 3.5) for y in (-2.0, 0.1)
+                       for z in (0.11, 1.2, 2.3)])
+    for a, b in zip(small, large, strict=True):
+        assert b.image_size == (1920, 1080)
+        np.testing.assert_allclose(b.centre_m, a.centre_m, atol=1e-12)
+        np.testing.assert_allclose(b.R, a.R, atol=1e-12)
+        np.testing.assert_allclose(b.dist, a.dist, atol=1e-12)
+        centre_a = np.array([639.5, 359.5])
+        centre_b = np.array([959.5, 539.5])
+        np.testing.assert_allclose(project(b, points) - centre_b,
+                                   1.5 * (project(a, points) - centre_a), atol=1e-6)
