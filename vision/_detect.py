@@ -22,7 +22,7 @@ import numpy as np
 from ._calibration import Camera
 from ._camera import apparent_radius_px, pixel_rays, project
 from ._goal import GoalFrame
-from ._linalg import solve
+from ._linalg import dgesv
 from ._video import Frame
 
 # The second threshold of a blob, relative to its own 90th-percentile strength: it trims the
@@ -369,62 +369,73 @@ class BallDetector:
         n = len(pts)
         if n < 12:
             return None
-        k = 1
-        tangent = np.concatenate([pts[k:], pts[:k]]) - np.concatenate([pts[-k:], pts[:-k]])
+        # (The tangent from the neighbours either side, wrapping round.)
+        tangent = np.empty_like(pts)
+        np.subtract(pts[2:], pts[:-2], out=tangent[1:-1])
+        np.subtract(pts[1], pts[-1], out=tangent[0])
+        np.subtract(pts[0], pts[-2], out=tangent[-1])
         # (The tangent turned a quarter: (t_y, -t_x); its length as np.linalg.norm takes it.)
         normal = tangent[:, ::-1] * _TURN
         normal /= np.maximum(np.sqrt(np.add.reduce(normal * normal, axis=1, keepdims=True)),
                              1e-9)
-        # OpenCV's outer contours run one way round: point the normals outward.
-        centre = pts.mean(axis=0)
-        if ((pts - centre) * normal).sum(axis=1).mean() < 0:
+        # OpenCV's outer contours run one way round: point the normals outward (the sign of
+        # the mean of the points' offsets from their mean along the normals: of their sum).
+        centre = np.add.reduce(pts, axis=0) / n
+        if np.add.reduce(np.add.reduce((pts - centre) * normal, axis=1)) < 0:
             normal = -normal
-        gx = pts[:, 0] + gx0
-        gy = pts[:, 1] + gy0
         # Profiles along the normals: the frame's difference from the background (luma and
-        # chroma, grey levels) from 4 px inside the outline to 4 px outside.
+        # chroma, grey levels) from 4 px inside the outline to 4 px outside; the sample
+        # points' x and y one array's two planes, ``(2, n, len(offsets))``.
         offsets = _OFFSETS
-        xs = (gx[:, None] + offsets[None, :] * normal[:, 0:1]).ravel()
-        ys = (gy[:, None] + offsets[None, :] * normal[:, 1:2]).ravel()
-        bg = self._bg8
-        shape = (n, len(offsets))
+        m = len(offsets)
+        box = np.array([[gx0], [gy0]])
+        xy = np.add((pts.T + box)[:, :, None], offsets * normal.T[:, :, None], order="C")
         # The sampling maps, built once for the full-resolution planes and once for the
         # half-resolution ones.
-        full = _maps(xs, ys)
-        half = _maps(xs / 2 - 0.25, ys / 2 - 0.25)
-        fy, fu, fv = (_remap(frame.y, full, shape), _remap(frame.u, half, shape),
-                      _remap(frame.v, half, shape))
-        by, bu, bv = (_remap(bg[0], full, shape), _remap(bg[1], half, shape),
-                      _remap(bg[2], half, shape))
+        full = xy.astype(np.float32).reshape(2, 1, n * m)
+        half = (xy / 2 - 0.25).astype(np.float32).reshape(2, 1, n * m)
+        bg = self._bg8
+        # The six planes' samples (uint8, as remap gives them) into one array, then one
+        # conversion: frame (y, u, v), background (y, u, v).
+        samples = np.empty((6, 1, n * m), np.uint8)
+        for k, (plane, maps) in enumerate(((frame.y, full), (frame.u, half), (frame.v, half),
+                                           (bg[0], full), (bg[1], half), (bg[2], half))):
+            cv2.remap(plane, maps[0], maps[1], cv2.INTER_LINEAR, dst=samples[k],
+                      borderMode=cv2.BORDER_REPLICATE)
+        samples = samples.astype(np.float32).reshape(6, n, m)
+        f, b = samples[:3], samples[3:]
         if gain != 1.0:
             # (The background as this frame's light shows it: chroma scales about grey.)
-            by = BLACK_DN + gain * (by - BLACK_DN)
-            bu, bv = 128.0 + gain * (bu - 128.0), 128.0 + gain * (bv - 128.0)
-        dy, du, dv = fy - by, fu - bu, fv - bv
+            b[0] = BLACK_DN + gain * (b[0] - BLACK_DN)
+            b[1:] = 128.0 + gain * (b[1:] - 128.0)
+        d = f - b  # (dy, du, dv)
         i_in, i_out = _I_IN, _I_OUT
         # The ball just inside against the background just outside, and what is just
         # outside against the background there.
-        contrast = np.maximum(np.abs(fy[:, i_in] - by[:, i_out]) / t_y,
-                              (np.abs(fu[:, i_in] - bu[:, i_out])
-                               + np.abs(fv[:, i_in] - bv[:, i_out])) / t_c)
-        residue = np.maximum(np.abs(dy[:, i_out]) / t_y,
-                             (np.abs(du[:, i_out]) + np.abs(dv[:, i_out])) / t_c)
+        cross = np.abs(f[:, :, i_in] - b[:, :, i_out])
+        contrast = np.maximum(cross[0] / t_y, (cross[1] + cross[2]) / t_c)
+        out = np.abs(d[:, :, i_out])
+        residue = np.maximum(out[0] / t_y, (out[1] + out[2]) / t_c)
         reliable = (contrast > 2.0) & (residue < 0.5)
         # The half-way point of each profile, from the inside level (the strongest of the
         # first 2.5 px inside the outline, so that shading further in does not count).
-        level = np.sqrt(dy * dy + du * du + dv * dv)
-        peak = level[:, _INNER].max(axis=1)
-        half = 0.5 * peak[:, None]
-        above = level >= half
+        square = d * d
+        level = square[0] + square[1]
+        level += square[2]
+        np.sqrt(level, out=level)
+        peak = np.maximum.reduce(level[:, _INNER], axis=1)
+        half = 0.5 * peak
+        above = level >= half[:, None]
         # The outermost sample above half the peak, from the inside on (no gap allowed
-        # after the last: the profile must fall and stay down).
-        last = len(offsets) - 1 - np.argmax(above[:, ::-1], axis=1)
-        ok = (last < len(offsets) - 1) & (peak > 0.0)
-        j = np.minimum(last, len(offsets) - 2)  # (last >= 0)
-        rows = np.arange(n)
-        a, b = level[rows, j], level[rows, j + 1]
-        frac = np.minimum(np.maximum((a - half[:, 0]) / np.maximum(a - b, 1e-6), 0.0), 1.0)
-        shift = offsets[j] + frac * (offsets[1] - offsets[0])
+        # after the last: the profile must fall and stay down). (Some sample is: the peak's.)
+        last = np.maximum.reduce(above * _RANK, axis=1)
+        ok = (last < m - 1) & (peak > 0.0)
+        j = np.minimum(last, m - 2)  # (last >= 0)
+        at = (_ROW_STARTS[:n] if n <= len(_ROW_STARTS) else np.arange(n) * m) + j
+        flat = level.ravel()
+        a, b = flat.take(at), flat.take(at + 1)
+        frac = np.minimum(np.maximum((a - half) / np.maximum(a - b, 1e-6), 0.0), 1.0)
+        shift = offsets.take(j) + frac * (offsets[1] - offsets[0])
         # A profile that never falls within the window, or falls far from the outline, is
         # not a clean edge.
         ok &= np.abs(shift) < 3.0
@@ -448,7 +459,8 @@ class BallDetector:
         if ball[2] > 2.0 * r:
             return np.zeros(len(edge), bool)
         out = edge - np.asarray(centre, np.float64)
-        out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        # (Each row's length as np.linalg.norm takes it, without its checks.)
+        out /= np.maximum(np.sqrt(np.add.reduce(out * out, axis=1, keepdims=True)), 1e-9)
         probe = edge + 2.5 * out + (gx0, gy0)
         rays = pixel_rays(cam, probe)
         down = rays[:, 2] < -1e-6
@@ -612,28 +624,28 @@ class BallDetector:
         # Shadows: darker, with little change of colour beyond the loss of saturation that
         # darkening brings (the grass's own chroma shrinks with its brightness).
         dark = cv2.subtract(by, y)
-        # (The pixels darker by more than half the threshold, in raster order as np.nonzero
-        # gives them: OpenCV floors a uint8 threshold, so "> 0.5 t_y" is the same test.)
-        found = cv2.findNonZero(cv2.threshold(dark, 0.5 * t_y, 1, cv2.THRESH_BINARY)[1])
-        if found is not None:
-            found = found.reshape(-1, 2)  # (x, y) rows (OpenCV 4 adds a middle axis)
-            cols, rows = found[:, 0], found[:, 1]
-            yv = y[rows, cols].astype(np.float32)
-            bv_ = by[rows, cols].astype(np.float32)
+        # (The pixels darker by more than half the threshold, taken in raster order, as
+        # np.nonzero gives them: a uint8 code is above 0.5 t_y where it is above its floor,
+        # the test OpenCV's threshold makes.)
+        darker = dark > 0.5 * t_y
+        if darker.any():
+            yv = y[darker].astype(np.float32)
+            bv_ = by[darker].astype(np.float32)
             ratio = (yv + 1.0) / (bv_ + 1.0)
-            shadow = (ratio > 0.2) & (chroma[rows, cols] < 6.0 + 1.1 * (1.0 - ratio) *
-                                      sat[rows, cols])
+            shadow = (ratio > 0.2) & (chroma[darker] < 6.0 + 1.1 * (1.0 - ratio) *
+                                      sat[darker])
             if expected_radius_px is not None and precise:
                 # A shaded ball's dark side looks like a shadow on the grass; within the disc
                 # the lit part places (of the radius the calibration predicts) it is ball.
                 lit = score.copy()
-                lit[rows[shadow], cols[shadow]] = 0
+                lit[_scattered(darker, shadow)] = 0
                 centre = _lit_centre(lit, expected_radius_px, cu0 := u0 - x0, v0 - y0, reach)
                 if centre is not None:
+                    rows, cols = np.nonzero(darker)
                     inside = np.hypot(cols - centre[0], rows - centre[1]) < expected_radius_px + 0.5
                     shadow &= ~inside
                 del cu0
-            score[rows[shadow], cols[shadow]] = 0
+            score[_scattered(darker, shadow)] = 0
         mask = cv2.threshold(score, 64, 1, cv2.THRESH_BINARY)[1]
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _KERNEL3)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
@@ -883,6 +895,14 @@ class BallDetector:
                     edge_fit=edge_fit)
 
 
+def _scattered(where: np.ndarray, values: np.ndarray) -> np.ndarray:
+    # A mask of ``where``'s shape: ``values`` (one a set pixel of ``where``, in raster order)
+    # at ``where``'s set pixels, False elsewhere.
+    out = np.zeros(where.shape, bool)
+    out[where] = values
+    return out
+
+
 def _explains(points: np.ndarray, fit, angle: float, radius_px: float,
               radius_sigma_px: float, tolerance_px: float = 1.5) -> bool:
     """Whether a fitted disc (or streak) of the ball's radius runs through most of the edge
@@ -945,7 +965,9 @@ def _gain_of(y: np.ndarray, by: np.ndarray, least: int, threshold: float) -> flo
     gain = min(max(_median_of(np.maximum(fy, 0.0) / level), 0.25), 4.0)
     if gain == 1.0:
         return 1.0
-    change = abs(gain - 1.0) * float(level.mean())
+    # (level.mean() as numpy takes it, a float32 sum over an integer count, without its
+    # overhead.)
+    change = abs(gain - 1.0) * float(np.float32(np.add.reduce(level) / np.intp(len(level))))
     return 1.0 if change < GAIN_TOLERANCE * threshold else gain
 
 
@@ -1072,16 +1094,6 @@ def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
     return in_bg > 20.0 and contrast((fy, full(frame.u), full(frame.v))) < 0.35 * in_bg
 
 
-def _maps(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # cv2.remap's maps of sub-pixel points (float32 rows).
-    return xs.astype(np.float32).reshape(1, -1), ys.astype(np.float32).reshape(1, -1)
-
-
-def _remap(plane: np.ndarray, maps: tuple[np.ndarray, np.ndarray], shape) -> np.ndarray:
-    # Bilinear samples of an image at the maps' points (clamped at the border), float32.
-    out = cv2.remap(plane, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(shape).astype(np.float32)
-
 
 def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: float):
     # The centre of the disc of a known radius that encloses the lit blob nearest (u0, v0).
@@ -1156,52 +1168,66 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     inward = inward_px
     jac = np.empty((4, len(pa)))  # minus the Jacobian's rows: d e / d (ca, cb, h, r)
     jac[3] = 1.0
+    j0, j1, j2 = jac[0], jac[1], jac[2]
     # The radius prior and a little damping, on the normal equations' diagonal.
     damping = _DAMPING.copy()
-    damping[3, 3] += 1.0 / radius_sigma**2
+    prior = radius_sigma**2
+    damping[3, 3] += 1.0 / prior
     if light is not None:
         la = light[0] * d0 + light[1] * d1
         lb = light[1] * d0 - light[0] * d1
+    tukey = robust != "asym"
+    gesv = dgesv()
     for _ in range(iterations):
         a = pa - ca
         b = pb - cb
         # Zero along the streak's middle, beyond it at its ends (np.clip's own overhead is
-        # several times that of the two ufuncs).
-        qa = a - np.minimum(np.maximum(a, -h), h)
-        dist = np.hypot(qa, b) + 1e-9
+        # several times that of the two ufuncs); a disc's is the point's own offset.
+        qa = a if h == 0.0 else a - np.minimum(np.maximum(a, -h), h)
+        dist = np.hypot(qa, b)
+        dist += 1e-9
         e = dist - (r - inward)
-        if robust == "asym":
-            w = np.where(e > 0.0, 1.0, 0.08)
-        else:
+        if tukey:
             # Tukey's biweight: a cut (shaded or hidden) part of the outline drops out.
-            scale = 1.5
-            u = e / (4.685 * scale)
-            w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
-        np.divide(qa, dist, out=jac[0])
-        np.divide(b, dist, out=jac[1])
+            # ((1 - u^2)^2 where |u| < 1, else 0: 1 - u^2 is 0 or less exactly where |u|
+            # is 1 or more, rounding being monotonic.)
+            w = e / _TUKEY_C
+            np.multiply(w, w, out=w)
+            np.subtract(1.0, w, out=w)
+            np.fmax(w, 0.0, out=w)
+            np.multiply(w, w, out=w)
+        else:
+            w = np.where(e > 0.0, 1.0, 0.08)
+        np.divide(qa, dist, out=j0)
+        np.divide(b, dist, out=j1)
         if light is not None:
             # (The points' outward normals against the light: the shaded side's inside the
             # disc is where the shading, not the edge, may have put them.)
-            shaded_inside = (jac[0] * la + jac[1] * lb <= 0.0) & (e < 0.0)
-            w = np.where(shaded_inside, SHADED_INSIDE_WEIGHT * w, w)
-        np.multiply(jac[0], np.sign(a), out=jac[2])  # (zero where the point is beside it)
+            shaded_inside = (j0 * la + j1 * lb <= 0.0) & (e < 0.0)
+            np.multiply(w, SHADED_INSIDE_WEIGHT, out=w, where=shaded_inside)
+        np.sign(a, out=j2)
+        np.multiply(j2, j0, out=j2)  # (zero where the point is beside it)
         jw = jac * w
-        lhs = jw @ jac.T + damping
+        lhs = jw @ jac.T
+        lhs += damping
         rhs = jw @ e
-        rhs[3] -= (r - radius) / radius_sigma**2
+        rhs[3] -= (r - radius) / prior
         # (The step's parts as Python floats: the same arithmetic as numpy's scalars, without
-        # their overhead.)
-        try:
-            s0, s1, s2, s3 = solve(lhs, rhs).tolist()
-            if not 0.0 <= h + s2 <= h_max:
-                # The length at its bound (a disc, or the longest streak the motion allows):
-                # the other three solved with it held there, not with a step it cannot take
-                # (that would leave the centre short of where the points put it).
-                s2 = min(max(h + s2, 0.0), h_max) - h
-                s0, s1, s3 = solve(lhs[_KEEP_ROWS, _KEEP], rhs[_KEEP] - lhs[_KEEP, 2] * s2) \
-                    .tolist()
-        except np.linalg.LinAlgError:
-            return None
+        # their overhead; LAPACK's dgesv called as vision._linalg.solve calls it.)
+        _, _, step, info = gesv(lhs, rhs)
+        if info != 0:
+            return _singular(info)
+        s0, s1, s2, s3 = step.tolist()
+        if not 0.0 <= h + s2 <= h_max:
+            # The length at its bound (a disc, or the longest streak the motion allows):
+            # the other three solved with it held there, not with a step it cannot take
+            # (that would leave the centre short of where the points put it).
+            s2 = min(max(h + s2, 0.0), h_max) - h
+            _, _, step, info = gesv(lhs.take(_KEEP_FLAT).reshape(3, 3),
+                                    rhs.take(_KEEP) - lhs.take(_KEEP_COL) * s2)
+            if info != 0:
+                return _singular(info)
+            s0, s1, s3 = step.tolist()
         ca, cb, h, r = ca + s0, cb + s1, h + s2, r + s3
         # (A NaN fails every test: such a fit goes on, and fails below.)
         if abs(s0) < 1e-3 and abs(s1) < 1e-3 and abs(s2) < 1e-3 and abs(s3) < 1e-3:
@@ -1243,10 +1269,26 @@ _KERNEL5 = np.ones((5, 5), np.uint8)
 _OFFSETS = np.arange(-4.0, 4.01, 0.5)
 _I_IN = int(np.argmin(np.abs(_OFFSETS + 1.5)))
 _I_OUT = int(np.argmin(np.abs(_OFFSETS - 2.5)))
-_INNER = np.flatnonzero((_OFFSETS >= -2.5) & (_OFFSETS <= 0.0))
+_INNER = slice(int(np.flatnonzero(_OFFSETS >= -2.5)[0]),
+               int(np.flatnonzero(_OFFSETS <= 0.0)[-1]) + 1)
+# (Each sample's index along its profile; where each profile starts in the flattened
+# profiles, for outlines of up to 256 points.)
+_RANK = np.arange(len(_OFFSETS))
+_ROW_STARTS = np.arange(256) * len(_OFFSETS)
 _TURN = np.array([1.0, -1.0])
 # enclosing_fit's damping (the radius prior is added to its last entry) and the parameters
 # solved for with the length held at its bound: (ca, cb, r).
 _DAMPING = np.diag([1e-6, 1e-6, 1e-6, 1e-6])
 _KEEP = np.array([0, 1, 3])
-_KEEP_ROWS = _KEEP[:, None]
+_KEEP_FLAT = (4 * _KEEP[:, None] + _KEEP).ravel()  # (lhs[_KEEP][:, _KEEP], flattened)
+_KEEP_COL = 4 * _KEEP + 2  # (lhs[_KEEP, 2])
+# Tukey's biweight's cut, 4.685 of a scale of 1.5 px.
+_TUKEY_C = 4.685 * 1.5
+
+
+def _singular(info: int) -> None:
+    # What enclosing_fit makes of LAPACK's dgesv status (as vision._linalg.solve reads it):
+    # a singular system fails the fit; a bad argument is a bug.
+    if info < 0:
+        raise ValueError(f"dgesv: illegal argument {-info}")
+    return None

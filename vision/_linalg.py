@@ -22,6 +22,12 @@ def _dgesv():
     return _DGESV
 
 
+def dgesv():
+    """SciPy's binding of LAPACK's ``dgesv`` (``lu, piv, x, info = dgesv(a, b)``), for a caller
+    that solves many small systems in a loop and reads ``info`` itself (as `solve` does)."""
+    return _dgesv()
+
+
 def load() -> None:
     """Import the LAPACK binding now (a judge does at its start, so that its first frames do
     not wait for SciPy's import)."""
