@@ -634,9 +634,10 @@ class BallDetector:
             ratio = (yv + 1.0) / (bv_ + 1.0)
             shadow = (ratio > 0.2) & (chroma[darker] < 6.0 + 1.1 * (1.0 - ratio) *
                                       sat[darker])
-            if expected_radius_px is not None and precise:
+            if expected_radius_px is not None and precise and shadow.any():
                 # A shaded ball's dark side looks like a shadow on the grass; within the disc
                 # the lit part places (of the radius the calibration predicts) it is ball.
+                # (Where no pixel is a shadow there is nothing to give back.)
                 lit = score.copy()
                 lit[_scattered(darker, shadow)] = 0
                 centre = _lit_centre(lit, expected_radius_px, cu0 := u0 - x0, v0 - y0, reach)
@@ -698,11 +699,11 @@ class BallDetector:
         area = float(cv2.countNonZero(filled))
         if area < 4:
             return None
-        if _is_ghost(frame, self._bg8, filled, x0 + bx0, y0 + by0):
+        grown = cv2.dilate(filled, _KERNEL3)
+        if _is_ghost(frame, self._bg8, filled, x0 + bx0, y0 + by0, grown):
             return None
         # Sub-pixel weights: a soft ramp of the score at the edge, 1 inside.
         soft = cv2.convertScaleAbs(sc_box, alpha=255.0 / t2, beta=-127.5)
-        grown = cv2.dilate(filled, _KERNEL3)
         inner = cv2.erode(filled, _KERNEL3)
         weight = cv2.max(cv2.multiply(soft, grown), inner * 255)
         mom = cv2.moments(weight)
@@ -1052,11 +1053,13 @@ def _disc_kernel(radius_px: int) -> np.ndarray:
 
 
 def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
-              gy0: int) -> bool:
+              gy0: int, grown: np.ndarray | None = None) -> bool:
     """Whether a blob is the background's ghost of a ball that has left (a ball at rest when
     the background was taken, or one frozen into it): there the frame matches its own
     surroundings and the background does not. A real ball differs from what is round it in
-    the frame itself, whatever the background holds."""
+    the frame itself, whatever the background holds.
+
+    ``grown``: ``filled`` dilated by a 3 x 3 square, where the caller has it."""
     h, w = filled.shape
     if gy0 < 0 or gx0 < 0 or gy0 + h > frame.y.shape[0] or gx0 + w > frame.y.shape[1]:
         return False
@@ -1067,7 +1070,9 @@ def _is_ghost(frame: Frame, bg8: list[np.ndarray], filled: np.ndarray, gx0: int,
     # 3-6 px one: benchmarks/README.md).
     k = max(1, int(round(math.sqrt(cv2.countNonZero(filled) / math.pi) / 10.0)))
     if k == 1:
-        ring = cv2.subtract(cv2.dilate(filled, _KERNEL5), cv2.dilate(filled, _KERNEL3))
+        if grown is None:
+            grown = cv2.dilate(filled, _KERNEL3)
+        ring = cv2.subtract(cv2.dilate(filled, _KERNEL5), grown)
     else:
         pad = 2 * k
         filled = cv2.copyMakeBorder(filled, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
@@ -1100,9 +1105,10 @@ def _lit_centre(score: np.ndarray, radius: float, u0: float, v0: float, reach: f
     mask = cv2.threshold(score, 64, 1, cv2.THRESH_BINARY)[1]
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     best, best_cost = None, math.inf
+    least = 0.15 * math.pi * radius * radius
     for c in contours:
         area = cv2.contourArea(c) + 0.5 * len(c)
-        if area < 0.15 * math.pi * radius * radius:
+        if area < least:
             continue
         m = cv2.moments(c)
         if m["m00"] <= 0:
