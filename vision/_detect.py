@@ -616,11 +616,13 @@ class BallDetector:
         chroma_half = cv2.add(cv2.absdiff(frame.u[cs], bu), cv2.absdiff(frame.v[cs], bv))
         size = (x1 - x0, y1 - y0)
         chroma = cv2.resize(chroma_half, size, interpolation=cv2.INTER_LINEAR)
-        sat = cv2.resize(self._sat8[cs], size, interpolation=cv2.INTER_LINEAR)
         t_y, t_c = self.threshold, self.chroma_threshold
         sy = cv2.convertScaleAbs(cv2.absdiff(y, by), alpha=64.0 / t_y)
         sc = cv2.convertScaleAbs(chroma, alpha=64.0 / t_c)
         score = cv2.max(sy, sc)
+        if cv2.minMaxLoc(score)[1] <= 64:
+            # (Nothing above the threshold: no blob, whatever the shadows below take away.)
+            return None
         # Shadows: darker, with little change of colour beyond the loss of saturation that
         # darkening brings (the grass's own chroma shrinks with its brightness).
         dark = cv2.subtract(by, y)
@@ -629,6 +631,7 @@ class BallDetector:
         # the test OpenCV's threshold makes.)
         darker = dark > 0.5 * t_y
         if darker.any():
+            sat = cv2.resize(self._sat8[cs], size, interpolation=cv2.INTER_LINEAR)
             yv = y[darker].astype(np.float32)
             bv_ = by[darker].astype(np.float32)
             ratio = (yv + 1.0) / (bv_ + 1.0)
@@ -656,9 +659,10 @@ class BallDetector:
         r_lo = 0.5 * (self.r_min if expected_radius_px is None else expected_radius_px)
         min_area = max(0.3 * math.pi * r_lo * r_lo, 4.0)
         best, best_cost = None, math.inf
-        big = max(cv2.contourArea(c) for c in contours) + 1.0
-        for c in contours:
-            area_c = cv2.contourArea(c) + 0.5 * len(c)  # the outline's own pixels count
+        areas = [cv2.contourArea(c) for c in contours]
+        big = max(areas) + 1.0
+        for c, area_c in zip(contours, areas, strict=True):
+            area_c += 0.5 * len(c)  # the outline's own pixels count
             if area_c < min_area:
                 continue
             m_c = cv2.moments(c)
@@ -732,8 +736,10 @@ class BallDetector:
         implied = math.pi * radius * radius + 2.0 * radius * length
         fill = area / max(implied, 1e-6)
         gx0, gy0 = x0 + bx0, y0 + by0
-        px_min, py_min = gx0 + pts[:, 0].min(), gy0 + pts[:, 1].min()
-        px_max, py_max = gx0 + pts[:, 0].max(), gy0 + pts[:, 1].max()
+        # (The outline's extremes, whole pixels: its bounding box.)
+        ox, oy, ow, oh = cv2.boundingRect(contour)
+        px_min, py_min = gx0 + ox, gy0 + oy
+        px_max, py_max = px_min + ow - 1, py_min + oh - 1
         clipped = bool(px_min <= 0 or py_min <= 0 or px_max >= width - 1 or py_max >= height - 1
                        or (px_min <= x0 and x0 > 0) or (py_min <= y0 and y0 > 0)
                        or (px_max >= x1 - 1 and x1 < width) or (py_max >= y1 - 1 and y1 < height))
@@ -792,23 +798,25 @@ class BallDetector:
                 # front of it, and the post's outline only matches its colour).
                 hidden = bool(np.any(self._frame_at(self.frame_outline_depth_m, pts[::stride],
                                                     gx0, gy0) < bounds[1]))
-            if GROUND_REACH_RADII > 0 and located is not None and located.sum() >= 10:
+            if GROUND_REACH_RADII > 0 and located is not None and np.count_nonzero(located) >= 10:
                 # A ball on the ground: its edge against the ground beside it is its shadow's
                 # or the contact's shade's, outside the silhouette (the centre placed low);
                 # the rest of its edge places it, where enough of it is seen.
                 beside = self._against_near_ground(edge, (mu_x, mu_y), gx0, gy0, u0, v0,
                                                    expected_radius_px)
-                if (located & ~beside).sum() >= 10:
+                if np.count_nonzero(located & ~beside) >= 10:
                     located = located & ~beside
             # The edge is located on profiles 4 px either side of the outline: a ball of
             # fewer than 8 px in radius has no clean profile that long (its far side is in
             # it), and keeps the outline itself, half a pixel inside the edge.
-            if expected_radius_px >= 8.0 and located is not None and located.sum() >= 10:
+            if expected_radius_px >= 8.0 and located is not None and \
+                    np.count_nonzero(located) >= 10:
                 fit_points = edge[located]
                 radius_sigma = 0.02 * expected_radius_px + 0.2
                 inward = 0.0
                 reliable = located
-            elif reliable is not None and reliable.mean() < 0.97 and reliable.sum() >= 10:
+            elif reliable is not None and np.count_nonzero(reliable) < 0.97 * len(reliable) \
+                    and np.count_nonzero(reliable) >= 10:
                 fit_points = pts[::stride][reliable]
                 radius_sigma = 0.04 * expected_radius_px + 0.3
                 inward = 0.5
