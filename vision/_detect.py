@@ -253,6 +253,7 @@ class BallDetector:
         self._bg: list[np.ndarray] | None = None  # float32 accumulators y, u, v
         self._bg8: list[np.ndarray] | None = None  # their uint8 images
         self._sat8: np.ndarray | None = None  # chroma saturation of the background (half res)
+        self._grey8: np.ndarray | None = None  # grey (128) of the chroma planes' size
         self._small8: list[np.ndarray] | None = None  # y, u, v at the search scale
         self._band = 0
         self._gain_key: tuple | None = None
@@ -288,15 +289,17 @@ class BallDetector:
         # uint8 copies, chroma saturation and the search-scale images of a band of rows.
         s = self.scale
         h0, h1 = row0 // 2, (row1 + 1) // 2
+        # (Each written in place: a band of rows of an image is one contiguous block.)
         for k, plane in enumerate(self._bg):
             lo, hi = (row0, row1) if k == 0 else (h0, h1)
-            self._bg8[k][lo:hi] = cv2.convertScaleAbs(plane[lo:hi])
+            cv2.convertScaleAbs(plane[lo:hi], dst=self._bg8[k][lo:hi])
         if self._sat8 is None:
             self._sat8 = np.zeros_like(self._bg8[1])
+            self._grey8 = np.full_like(self._bg8[1], 128)
         # |U - 128| + |V - 128|, saturated at 255 (OpenCV's uint8 arithmetic does both).
-        grey = np.full_like(self._bg8[1][h0:h1], 128)
-        self._sat8[h0:h1] = cv2.add(cv2.absdiff(self._bg8[1][h0:h1], grey),
-                                    cv2.absdiff(self._bg8[2][h0:h1], grey))
+        grey = self._grey8[h0:h1]
+        cv2.add(cv2.absdiff(self._bg8[1][h0:h1], grey), cv2.absdiff(self._bg8[2][h0:h1], grey),
+                dst=self._sat8[h0:h1])
         width, height = self.camera.width // s, self.camera.height // s
         if self._small8 is None:
             self._small8 = [np.zeros((height, width), np.uint8) for _ in range(3)]
@@ -308,8 +311,8 @@ class BallDetector:
         half = (slice(r0 * s // 2, r1 * s // 2), slice(0, width * s // 2))
         for k, (plane, sl) in enumerate(((self._bg8[0], full), (self._bg8[1], half),
                                          (self._bg8[2], half))):
-            self._small8[k][r0:r1] = cv2.resize(plane[sl], (width, r1 - r0),
-                                                interpolation=cv2.INTER_AREA)
+            cv2.resize(plane[sl], (width, r1 - r0), dst=self._small8[k][r0:r1],
+                       interpolation=cv2.INTER_AREA)
 
     def update_background(self, frame: Frame, freeze: list[tuple[float, float, float]],
                           alpha: float, bands: int = 4) -> None:
@@ -326,7 +329,7 @@ class BallDetector:
             if np.isfinite(u) and np.isfinite(v):
                 cv2.circle(mask, (int(round(u)), int(round(v - row0))), int(rad) + 4, 0, -1)
         cv2.accumulateWeighted(frame.y[row0:row1], self._bg[0][row0:row1], alpha, mask)
-        half = mask[::2, ::2]
+        half = np.ascontiguousarray(mask[::2, ::2])
         h0, h1 = row0 // 2, row0 // 2 + half.shape[0]
         cv2.accumulateWeighted(frame.u[h0:h1], self._bg[1][h0:h1], alpha, half)
         cv2.accumulateWeighted(frame.v[h0:h1], self._bg[2][h0:h1], alpha, half)

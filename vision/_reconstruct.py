@@ -63,6 +63,18 @@ def _ray(camera: Camera, blob: Blob):
     return camera.centre_m, d
 
 
+def _well_apart(dirs: np.ndarray) -> bool:
+    """Whether the first two unit rays are so far from parallel that the eigenvalue test of
+    `triangulate_blobs` passes whatever the others: the sum of the rays' projections is at
+    least the first two's, whose least eigenvalue is 1 - |cos| of their angle, and with that
+    above 1e-5 the computed eigenvalues (within ~1e-15 of the true ones, the largest at most
+    the number of rays) cannot fall below the test's 1e-10 ratio. (Nearly every pair of
+    rays: the eigenvalues then need not be computed.)"""
+    a, b = dirs[0].tolist(), dirs[1].tolist()
+    cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return len(dirs) <= 1000 and 1.0 - abs(cos) > 1e-5
+
+
 def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float,
                       shifts_m: dict[int, np.ndarray] | None = None,
                       shift_sigma_m: dict[int, float] | None = None) -> Point3 | None:
@@ -97,9 +109,10 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float,
     b = np.einsum("nij,nj->i", projs, origins)
     # Nearly parallel rays: a (symmetric, positive semi-definite) is ill-conditioned. Its
     # condition number is the ratio of its extreme eigenvalues (cheaper than an SVD).
-    eig = np.linalg.eigvalsh(a)
-    if not eig[0] > 1e-10 * eig[-1]:
-        return None
+    if not _well_apart(dirs):
+        eig = np.linalg.eigvalsh(a)
+        if not eig[0] > 1e-10 * eig[-1]:
+            return None
     point = solve(a, b)
     depth = np.maximum(np.einsum("ni,ni->n", point - origins, dirs), 0.1)
     sigma = np.array([blobs[k].sigma_px / cameras[k].focal_px for k in keys]) * depth
@@ -109,7 +122,9 @@ def triangulate_blobs(cameras, blobs: dict[int, Blob], t_s: float,
     a = np.einsum("n,nij->ij", w, projs)
     b = np.einsum("n,nij,nj->i", w, projs, origins)
     point = solve(a, b)
-    gaps = np.linalg.norm(np.einsum("nij,nj->ni", projs, point - origins), axis=1)
+    # (Each row's length as np.linalg.norm takes it, without its checks.)
+    miss = np.einsum("nij,nj->ni", projs, point - origins)
+    gaps = np.sqrt(np.add.reduce(miss * miss, axis=1))
     return Point3(t_s, point, inv(a), tuple(sorted(keys)), float(gaps.max()),
                   float(np.sqrt(np.sum(sigma**2))))
 
