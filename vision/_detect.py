@@ -1222,8 +1222,9 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
             # disc is where the shading, not the edge, may have put them.)
             shaded_inside = (j0 * la + j1 * lb <= 0.0) & (e < 0.0)
             np.multiply(w, SHADED_INSIDE_WEIGHT, out=w, where=shaded_inside)
-        np.sign(a, out=j2)
-        np.multiply(j2, j0, out=j2)  # (zero where the point is beside it)
+        # |d e / d h| = sign(a) qa / dist: the along row's size (qa has a's sign), zero where
+        # the point is beside the streak (qa is zero there).
+        np.absolute(j0, out=j2)
         jw = jac * w
         lhs = jw @ jac.T
         lhs += damping
