@@ -640,19 +640,21 @@ class BallDetector:
             ratio = (yv + 1.0) / (bv_ + 1.0)
             shadow = (ratio > 0.2) & (chroma[darker] < 6.0 + 1.1 * (1.0 - ratio) *
                                       sat[darker])
+            shadows = _scattered(darker, shadow)
             if expected_radius_px is not None and precise and shadow.any():
                 # A shaded ball's dark side looks like a shadow on the grass; within the disc
                 # the lit part places (of the radius the calibration predicts) it is ball.
                 # (Where no pixel is a shadow there is nothing to give back.)
                 lit = score.copy()
-                lit[_scattered(darker, shadow)] = 0
+                lit[shadows] = 0
                 centre = _lit_centre(lit, expected_radius_px, cu0 := u0 - x0, v0 - y0, reach)
                 if centre is not None:
-                    rows, cols = np.nonzero(darker)
+                    # (The shadow's pixels, raster order, inside the disc: ball.)
+                    rows, cols = np.nonzero(shadows)
                     inside = np.hypot(cols - centre[0], rows - centre[1]) < expected_radius_px + 0.5
-                    shadow &= ~inside
+                    shadows[rows[inside], cols[inside]] = False
                 del cu0
-            score[_scattered(darker, shadow)] = 0
+            score[shadows] = 0
         mask = cv2.threshold(score, 64, 1, cv2.THRESH_BINARY)[1]
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _KERNEL3)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
