@@ -1177,8 +1177,12 @@ def enclosing_fit(points: np.ndarray, centre, angle: float, length: float, radiu
     # fewer array operations. numpy's per-call overhead is what this costs: the detector
     # runs it for every precise measurement.
     rel = np.asarray(points, np.float64) - np.asarray(centre, np.float64)
-    pa = rel[:, 0] * d0 + rel[:, 1] * d1
-    pb = rel[:, 1] * d0 - rel[:, 0] * d1
+    if angle == 0.0:
+        # (The rotation by zero: x * 1 + y * 0 is x, y * 1 - x * 0 is y, none of them -0.)
+        pa, pb = rel[:, 0], rel[:, 1]
+    else:
+        pa = rel[:, 0] * d0 + rel[:, 1] * d1
+        pb = rel[:, 1] * d0 - rel[:, 0] * d1
     ca = cb = 0.0
     h_max = 0.5 * max_length_px
     h = min(0.5 * length, h_max)
