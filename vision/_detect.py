@@ -295,6 +295,7 @@ class BallDetector:
             cv2.convertScaleAbs(plane[lo:hi], dst=self._bg8[k][lo:hi])
         if self._sat8 is None:
             self._sat8 = np.zeros_like(self._bg8[1])
+        if self._grey8 is None:
             self._grey8 = np.full_like(self._bg8[1], 128)
         # |U - 128| + |V - 128|, saturated at 255 (OpenCV's uint8 arithmetic does both).
         grey = self._grey8[h0:h1]
