@@ -19,9 +19,11 @@ Groups: ``2cam-240`` (two 1280x720 cameras at 240 fps: shots at 5-35 m/s, side n
 post, bar, lobs, stopped and cleared near the line, decoys in some), ``stress-240`` (the same
 rig with looks beyond the renderer's random ranges: low sun, dim drifting light, the whole
 frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps),
-``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal) and
+``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal),
 ``looks-240`` (the 2cam-240 rig under looks beyond the random ranges the other way: hard
-midday sun, overcast, a dry pitch with an orange ball, a yellow ball on dark grass).
+midday sun, overcast, a dry pitch with an orange ball, a yellow ball on dark grass) and
+``2cam-240-1080p`` (the 2cam-240 kicks with 1920x1080 cameras; ``--only 2cam-240-1080p`` for
+it alone). ``--size WxH`` renders every 1280x720 group at another size instead.
 
 ``--mixed 240,120`` judges a handful of the ``2cam-240`` kicks (shots, post, bar, stopped,
 cleared) twice: as rendered at 240 + 240 and with the cameras at the given rates (group
@@ -68,12 +70,9 @@ SEED_KICKS = [(6.5, 0.56, 11.6, False), (8.0, 0.96, 8.3, True), (1.0, 0.33, 3.0,
 MULTI_KICKS = [("shot", 1201), ("shot", 3001), ("wide", 501), ("post", 502), ("bar", 501),
                ("lob", 502), ("stopped", 702), ("stopped", 705), ("cleared", 801),
                ("cleared", 802)]
-# The kicks of group 2cam-240-1080p: 2cam-240 entries rendered with 1920x1080 cameras (the
-# acceptance clips' renderer may use other image sizes); none in the quick sample.
-HD_KICKS = [("shot", 501), ("shot", 1202), ("shot", 1601), ("shot", 2501), ("shot", 3001),
-            ("shot", 3502), ("wide", 501), ("wide", 502), ("post", 501), ("post", 502),
-            ("post", 503), ("bar", 501), ("bar", 502), ("lob", 501), ("lob", 502)] + [
-    ("stopped", 700 + k) for k in range(8)] + [("cleared", 800 + k) for k in range(4)]
+# Group 2cam-240-1080p: the 2cam-240 kicks with 1920x1080 cameras (the acceptance clips' renderer
+# may use other image sizes; the same seeds give the same poses and looks); not in the quick
+# sample.
 HD_SIZE = (1920, 1080)
 
 
@@ -126,8 +125,7 @@ def plan(quick: bool, size=None):
         for fam, seed in MULTI_KICKS:
             kw, decoys = by_seed[(fam, seed)]
             out.append(((f"{n}cam-240", fam, seed, dict(kw, cams=n), decoys), False))
-    for fam, seed in HD_KICKS:
-        kw, decoys = by_seed[(fam, seed)]
+    for (fam, seed), (kw, decoys) in by_seed.items():
         out.append((("2cam-240" + size_suffix(HD_SIZE), fam, seed,
                      dict(kw, image_size=HD_SIZE), decoys), False))
     one = {"cams": 1, "fps": 60.0, "image_size": size}
