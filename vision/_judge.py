@@ -620,10 +620,7 @@ class Judge:
             end = contact_knot_back(after, obs[-1].t_s, v_prev)
             if end is None:
                 continue
-            old = state.fits[k]
-            fit = self._fit(track, k, closed=True, end_knot=end)
-            if fit is None or not math.isfinite(fit.margin_sigma_m):
-                state.fits[k] = old
+            self._refit_if_it_holds(track, state, k, closed=True, end_knot=end)
             # (The successor's own fit is not redone: its start was pinned when it was fitted.)
 
     def _refit_nearest(self, track: Track, state: _TrackState) -> None:
@@ -643,10 +640,15 @@ class Judge:
             t_near = obs[int(np.argmax(depth))].t_s
             if obs[-1].t_s - t_near <= half:
                 continue
-            old = state.fits[k]
-            fit = self._fit(track, k, closed=False, until_s=t_near + half)
-            if fit is None or not math.isfinite(fit.margin_sigma_m):
-                state.fits[k] = old
+            self._refit_if_it_holds(track, state, k, closed=False, until_s=t_near + half)
+
+    def _refit_if_it_holds(self, track: Track, state: _TrackState, k: int, **kwargs) -> None:
+        # Segment k fitted again (``kwargs``: :meth:`_fit`'s); its earlier fit is kept where
+        # the new one holds nothing.
+        old = state.fits[k]
+        fit = self._fit(track, k, **kwargs)
+        if fit is None or not math.isfinite(fit.margin_sigma_m):
+            state.fits[k] = old
 
     def _decides(self, track: Track, fit: SegmentFit) -> bool:
         # A segment that cannot be the ball of the segment after it, seen by fewer cameras
