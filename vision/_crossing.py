@@ -25,6 +25,8 @@ from kickopt._presets import GRAVITY_MPS2, get_preset
 from ._calibration import Camera
 from ._camera import pinhole_radius_px, pixel_rays
 from ._fit import (
+    APPARENT_HEIGHT_PRIOR_RADII,
+    HELD_HEIGHT_M,
     SPIN_PRIOR_RADPS,
     CameraStack,
     FitResult,
@@ -268,7 +270,10 @@ class SegmentFitter:
                                 (knot[0] - t_ref, knot[1], knot[2]),
                                 end_knot=None if end_knot is None else
                                 (end_knot[0] - t_ref, end_knot[1], end_knot[2]),
-                                bias_px=centre_bias_px(rad, whole))
+                                bias_px=centre_bias_px(rad, whole),
+                                height_prior_m=(HELD_HEIGHT_M if use_size else
+                                                APPARENT_HEIGHT_PRIOR_RADII
+                                                * self.goal.ball_radius_m))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
@@ -292,7 +297,7 @@ class SegmentFitter:
             p0, v0 = starts[rolling]
             theta0 = initial_theta(rolling, p0, v0)
             r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, data))
-            score = float(r.chi2) + 2.0 * (5 if rolling else 9)
+            score = float(r.chi2) + 2.0 * ((5 if use_size else 6) if rolling else 9)
             if not rolling and len(models) > 1:
                 # A flight through the ground is no ball's: the ground model is kept then.
                 span = (r.grid_t_s >= 0.0) & (r.grid_t_s <= window[-1].t_s - t_ref)

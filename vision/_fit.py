@@ -71,6 +71,20 @@ CENTRE_BIAS_RADII = 0.036
 # 0.3 leaves uncovered is measured in benchmarks/README.md ("Partly seen balls").
 PART_BIAS_SHARE = 0.3
 WHOLE_BLOB_RATIO = 0.9
+# A ball on the ground is darkest where it meets the grass (its own shadow below the
+# terminator and the ground's occlusion of the sky), in every camera, so every camera's
+# centres of a roll or a ball at rest sit low in the same way: the ball's centres read as if
+# it were that much lower (26 mm, 0.24 of the radius, on the bright stop 4 cm over,
+# benchmarks/README.md "A ball on the ground reads low"). Held at the radius the path would
+# turn that into depth along the cameras' rays; the rolling fit solves for it where two
+# cameras see the ball (one camera cannot tell it from depth), with a prior of 1 sigma a
+# quarter of the radius: a ball whose lower half is lost altogether reads 4/(3 pi) = 0.42
+# of the radius high (the half-disc's centroid), about 1.7 sigma.
+APPARENT_HEIGHT_PRIOR_RADII = 0.25
+
+
+# A ``height_prior_m`` at or under this holds the apparent height at the ball's.
+HELD_HEIGHT_M = 1e-3
 
 
 def centre_bias_px(radius_px, expected_radius_px):
@@ -120,6 +134,8 @@ class Observations(NamedTuple):
             (zero: no knot), 1/m.
         bias_px: each centre's bias, the same in every frame of its camera (1 sigma per
             image axis), px: :data:`CENTRE_BIAS_RADII` of its radius unless given.
+        height_prior_m: rolling fits only: the prior's 1 sigma of the height the centres
+            read above (or below) the ball's, m (scalar; small: held at the ball's).
     """
 
     camera: Int[Array, " M"]
@@ -134,6 +150,7 @@ class Observations(NamedTuple):
     knot_m: Float[Array, "2 3"]
     knot_whiten: Float[Array, "2 3 3"]
     bias_px: Float[Array, " M"]
+    height_prior_m: Float[Array, ""]
 
 
 class FitResult(NamedTuple):
@@ -237,6 +254,10 @@ class TrackFitter(eqx.Module):
         state = jax.vmap(_hermite, in_axes=(0, None, 0, 0, 0, 0))(
             s, h, grid[k], rate[k], grid[k + 1], rate[k + 1])
         pos = state[:, :3]
+        if self.rolling:
+            # The centres' apparent height above the ball's (theta[2], unused by the roll).
+            lift = jnp.where(obs.height_prior_m > HELD_HEIGHT_M, theta[2], 0.0)
+            pos = pos + jnp.stack([jnp.zeros_like(lift), jnp.zeros_like(lift), lift])[None]
 
         def one(p, c):
             uv = project_jax(p[None], cams.rotation[c], cams.tvec[c], cams.K[c],
@@ -279,8 +300,10 @@ class TrackFitter(eqx.Module):
 
     def _prior(self, theta, obs: Observations):
         if self.rolling:
-            # Unused unknowns pinned at zero; the rolling resistance as its prior says.
-            sig = jnp.asarray([1e3, 1e3, 1e-3, 1e3, 1e3, 1e-3, 1.0, 1e-3, 1e-3], theta.dtype)
+            # Unused unknowns pinned at zero; the rolling resistance as its prior says, and
+            # the centres' apparent height as ``height_prior_m`` says.
+            sig = jnp.asarray([1e3, 1e3, 1.0, 1e3, 1e3, 1e-3, 1.0, 1e-3, 1e-3], theta.dtype)
+            sig = sig.at[2].set(obs.height_prior_m)
         else:
             s = obs.spin_prior_radps / SPIN_SCALE
             sig = jnp.concatenate([jnp.full(6, 1e3, theta.dtype), jnp.full(3, s, theta.dtype)])
@@ -394,7 +417,7 @@ class TrackFitter(eqx.Module):
         info = jr.T @ jr + jp.T @ jp
         n_res = 2.0 * jnp.sum(obs.mask) + jnp.sum(obs.mask & jnp.isfinite(obs.sigma_radius_px))
         chi2 = jnp.sum(w * res * res)
-        n_free = 6.0 if not self.rolling else 5.0
+        n_free = 6.0 if not self.rolling else 5.0 + (obs.height_prior_m > HELD_HEIGHT_M)
         dof = jnp.maximum(n_res - n_free, 1.0)
         scale = jnp.maximum(chi2 / dof, 1.0)
         info_inv = jnp.linalg.inv(info + 1e-12 * jnp.eye(9))
@@ -461,12 +484,14 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                      size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS,
-                     knot=None, end_knot=None, bias_px=None) -> Observations:
+                     knot=None, end_knot=None, bias_px=None,
+                     height_prior_m: float = HELD_HEIGHT_M) -> Observations:
     """Observations padded (or cut, keeping the latest) to ``size``.
 
     ``knot``, ``end_knot``: ``(t_s, position_m, covariance_m2)`` of the contacts that began
     and ended the segment (times from the reference time, as ``t_s``), or None.
-    ``bias_px``: each centre's bias (see :class:`Observations`), or None."""
+    ``bias_px``: each centre's bias (see :class:`Observations`), or None.
+    ``height_prior_m``: see :class:`Observations` (the default holds it at the ball's)."""
     n = len(t_s)
     if bias_px is None:
         bias_px = CENTRE_BIAS_RADII * np.asarray(radius_px, float)
@@ -493,4 +518,5 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                         put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
                         put(p(sigma_radius_px, math.inf)), put(mask),
                         put(np.asarray(spin_prior_radps, float)), put(np.asarray(knot_t)),
-                        put(knot_p), put(whiten), put(p(bias_px, 0.0)))
+                        put(knot_p), put(whiten), put(p(bias_px, 0.0)),
+                        put(np.asarray(height_prior_m, float)))
