@@ -46,12 +46,13 @@ def _assess_window(r, rolling, times, sigma_px):
 
 
 def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, knot=None,
-             end_knot=None, seen_by=None):
+             end_knot=None, seen_by=None, reads_low_m=0.0, **pad):
     cam_i, ts, uv, sig, rad, srad = [], [], [], [], [], []
     for k, cam in enumerate(cams):
         if seen_by is not None and k not in seen_by:
             continue
-        p = path.position_at(times)
+        # Centres that read ``reads_low_m`` below the ball's (a shaded underside).
+        p = path.position_at(times) - np.array([0.0, 0.0, reads_low_m])
         depth = p @ cam.R[2] + cam.tvec[2]
         cam_i += [k] * len(times)
         ts += list(times - times[0])
@@ -61,7 +62,8 @@ def _observe(path: BallPath, cams, times, sigma, rng, size, with_size=False, kno
         rad += list(r * (1 + rng.normal(0.0, 0.02, len(times))))
         srad += list(0.02 * r) if with_size else [np.inf] * len(times)
     return pad_observations(np.array(cam_i), np.array(ts), np.array(uv), np.array(sig),
-                            np.array(rad), np.array(srad), size, knot=knot, end_knot=end_knot)
+                            np.array(rad), np.array(srad), size, knot=knot, end_knot=end_knot,
+                            **pad)
 
 
 def test_fit_recovers_a_curling_shot_and_its_crossing():
@@ -125,6 +127,61 @@ def test_rolling_fit_and_the_stopping_margin():
     fit = _assess_window(r, True, times, 0.4)
     assert fit.margin_m == pytest.approx(0.02, abs=max(4 * fit.margin_sigma_m, 0.002))
     assert fit.margin_sigma_m < 0.005
+
+
+def _roll_to_rest_2cm_over(x_m=0.3):
+    # A ball rolling to rest 2 cm past the line (rolling resistance 0.13).
+    model = RollingBall(rolling_resistance=0.13)
+    from kickopt._integrate import RK4
+
+    y0 = np.array([x_m, -2.0, 0.11, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    lo, hi = 0.5, 5.0
+    integ = RK4(step_s=2e-3, t_max_s=4.0)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        y0[4], y0[6] = mid, -mid / 0.11
+        _, ys, _ = integrate_samples(model, y0, -1e9, integ)
+        lo, hi = (mid, hi) if np.asarray(ys)[-1, 1] < 0.13 else (lo, mid)
+    _, ys, _ = integrate_samples(model, y0, -1e9, integ)
+    ts = np.arange(1, len(ys) + 1) * 2e-3
+    states = np.vstack([y0, np.asarray(ys)])
+    return BallPath(np.concatenate([[0.0], ts]), states[:, :3], states[:, 3:6], states[:, 6:9],
+                    np.zeros(len(states), int))
+
+
+def test_a_roll_whose_centres_read_low_in_both_cameras_keeps_its_margin():
+    # A ball on the ground is darkest where it meets the grass, in every camera: its centres
+    # read low, here by a quarter of its radius in both views of the corners rig, near the
+    # post. Held at the ball's radius, the roll turns that into depth along the rays (the
+    # margin 5-6 mm short) and misses the images by 3 times their noise; solving for the
+    # apparent height (two cameras tell it from depth) keeps the margin and finds the height
+    # the centres read at.
+    from vision._scenes import camera_rig
+
+    cams = camera_rig(GOAL, 2, FPS, jitter=0.0, rig="corners")
+    path = _roll_to_rest_2cm_over(x_m=2.3)
+    truth = law10_truth(path, GOAL)
+    assert truth.margin_m == pytest.approx(0.02, abs=1e-3)
+    fitter = SegmentFitter(cams, GOAL, "football")
+    t_rest = float(path.t_s[np.argmax(np.linalg.norm(path.velocity_mps, axis=1) < 0.02)])
+    times = np.arange(t_rest - 0.15, t_rest + 0.14, 1 / FPS)  # the roll and the rest
+    low = 0.25 * 0.11
+    fits = {}
+    for prior in (1e-3, 0.25 * 0.11):
+        obs = _observe(path, cams, times, 0.4, np.random.default_rng(5), fitter.max_obs,
+                       reads_low_m=low, height_prior_m=prior)
+        p0, v0 = path.state_at(times[0])
+        r = _fit(fitter.ground, initial_theta(True, p0, v0), cams, obs)
+        fits[prior] = (r, _assess_window(r, True, times, 0.4))
+    r_held, held = fits[1e-3]
+    r_free, free = fits[0.25 * 0.11]
+    assert truth.margin_m - held.margin_m > 0.004
+    assert np.sqrt(r_held.chi2 / r_held.dof) > 2.5
+    assert free.margin_m == pytest.approx(truth.margin_m, abs=0.0015)
+    assert free.margin_sigma_m <= held.margin_sigma_m
+    assert np.sqrt(r_free.chi2 / r_free.dof) < 1.2
+    assert r_free.theta[2] == pytest.approx(-low, abs=0.002)
+    assert r_free.dof == r_held.dof - 1
 
 
 def _segment_fit(**kw):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import jax
 import numpy as np
 
 from kickopt._models import Aero
@@ -274,6 +275,7 @@ class SegmentFitter:
                                 height_prior_m=(HELD_HEIGHT_M if use_size else
                                                 APPARENT_HEIGHT_PRIOR_RADII
                                                 * self.goal.ball_radius_m))
+        held = jax.device_put(np.asarray(HELD_HEIGHT_M))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
@@ -297,7 +299,16 @@ class SegmentFitter:
             p0, v0 = starts[rolling]
             theta0 = initial_theta(rolling, p0, v0)
             r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, data))
-            score = float(r.chi2) + 2.0 * ((5 if use_size else 6) if rolling else 9)
+            lifted = rolling and not use_size
+            if lifted and _rms_px(r, sig) > LONE_GROUND_RMS_PX:
+                # The centres' apparent height is solved for only where a common height
+                # explains the images: one camera's centres off alone (a hand over its view of
+                # the ball) are not the contact's shade, and a height fitted to them would move
+                # the other camera's ball along its ray.
+                lifted = False
+                r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack,
+                                          data._replace(height_prior_m=held)))
+            score = float(r.chi2) + 2.0 * ((6 if lifted else 5) if rolling else 9)
             if not rolling and len(models) > 1:
                 # A flight through the ground is no ball's: the ground model is kept then.
                 span = (r.grid_t_s >= 0.0) & (r.grid_t_s <= window[-1].t_s - t_ref)
@@ -443,6 +454,13 @@ def _interp(r: FitResult, t: np.ndarray):
     return state, jac
 
 
+def _rms_px(r: FitResult, sigma_px: np.ndarray) -> float:
+    # The RMS image residual of a fit's observations (their centres' errors ``sigma_px``), px.
+    n_obs = len(sigma_px)
+    return float(np.sqrt(np.mean((r.residuals[:n_obs, :2] * np.asarray(sigma_px)[:, None])
+                                 ** 2))) if n_obs else 0.0
+
+
 def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: bool,
            t_ref: float, t_first: float, t_end: float, t_last_obs: float,
            sigma_px: np.ndarray, reach_s: float = 0.0) -> SegmentFit:
@@ -476,9 +494,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     # A fitted path through the ground is no ball's, and one that misses the images by far
     # more than their errors is no model of them: such a fit decides nothing.
     dip = goal.ball_radius_m - float(np.min(pos[:, 2]))
-    n_obs = len(sigma_px)
-    rms_all = float(np.sqrt(np.mean((r.residuals[:n_obs, :2] * sigma_px[:, None]) ** 2))) \
-        if n_obs else 0.0
+    rms_all = _rms_px(r, sigma_px)
     if dip > GROUND_DIP_M or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
         margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
