@@ -184,6 +184,64 @@ def test_a_roll_whose_centres_read_low_in_both_cameras_keeps_its_margin():
     assert r_free.dof == r_held.dof - 1
 
 
+def _judged_rest(cams, path, times, offsets_px, monkeypatch=None):
+    # SegmentFitter.fit on a track of a roll observed at ``times`` by every camera, each
+    # camera's centres moved by its ``offsets_px`` (u, v); with ``monkeypatch``, the apparent
+    # height held at the ball's radius.
+    from vision import Blob, _crossing
+    from vision._reconstruct import triangulate_blobs
+    from vision._track import Observation, Segment, Track
+
+    if monkeypatch is not None:
+        monkeypatch.setattr(_crossing, "APPARENT_HEIGHT_PRIOR_RADII", 0.001)
+    rng = np.random.default_rng(11)
+    track = Track(1)
+    for i, t in enumerate(times):
+        p = path.position_at(np.array([t]))
+        blobs = {}
+        for k, cam in enumerate(cams):
+            u, v = project(cam, p)[0] + np.asarray(offsets_px[k]) + rng.normal(0.0, 0.3, 2)
+            r = cam.focal_px * 0.11 / float(p[0] @ cam.R[2] + cam.tvec[2])
+            blobs[k] = Blob(u, v, r, 0.0, 0.0, 3.1 * r * r, 1.0, 90.0, False, False, 0.3)
+        point = triangulate_blobs(cams, blobs, t)
+        track.observations.append(Observation(t, i, blobs, {0: t, 1: t}, point, 0))
+    track.segments = [Segment(0, 0, len(times) - 1, closed=False)]
+    fit = SegmentFitter(cams, GOAL, "football").fit(track, 0, closed=False)
+    if monkeypatch is not None:
+        monkeypatch.undo()
+    return fit
+
+
+def test_the_judge_solves_for_the_apparent_height_only_where_it_explains_the_images(
+        monkeypatch):
+    # Both cameras' centres low by the contact's shade (about 2.5 px here, a quarter of the
+    # ball's radius lower): the judge's fit solves for the height, and the margin is right.
+    # One camera's centres off alone (a keeper's hand over its view of the ball): no common
+    # height explains that, and the fit is the one held at the radius, as before.
+    from vision._scenes import camera_rig
+
+    cams = camera_rig(GOAL, 2, FPS, jitter=0.0, rig="corners")
+    path = _roll_to_rest_2cm_over(x_m=2.3)
+    truth = law10_truth(path, GOAL)
+    t_rest = float(path.t_s[np.argmax(np.linalg.norm(path.velocity_mps, axis=1) < 0.02)])
+    times = np.arange(t_rest - 0.15, t_rest + 0.14, 1 / FPS)
+    p_rest = path.position_at(np.array([t_rest]))
+    low = []
+    for cam in cams:  # the image shift of a ball a quarter of its radius lower
+        uv = project(cam, np.vstack([p_rest, p_rest - [0.0, 0.0, 0.25 * 0.11]]))
+        low.append(uv[1] - uv[0])
+    shaded = _judged_rest(cams, path, times, low)
+    shaded_held = _judged_rest(cams, path, times, low, monkeypatch)
+    assert shaded.margin_m == pytest.approx(truth.margin_m, abs=0.0015)
+    assert abs(shaded_held.margin_m - truth.margin_m) > 0.004
+    assert shaded.rms_px < 0.6 < 1.5 < shaded_held.rms_px
+    hand = [(0.0, 0.0), (4.0, -3.0)]
+    covered = _judged_rest(cams, path, times, hand)
+    covered_held = _judged_rest(cams, path, times, hand, monkeypatch)
+    assert covered.margin_m == covered_held.margin_m
+    assert covered.margin_sigma_m == covered_held.margin_sigma_m
+
+
 def _segment_fit(**kw):
     from vision._crossing import SegmentFit
 
