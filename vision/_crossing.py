@@ -64,6 +64,9 @@ LONE_GROUND_RMS_PX = 1.5
 # roll does for the ball to be on the ground without doubt: 3 standard deviations of one
 # degree of freedom.
 LONE_FLIGHT_CHI2_EXCESS = 9.0
+# The share of a window's observations seen by two or more cameras for a roll's apparent
+# height to be solved for: all but a frame or two in ten.
+TOGETHER_SHARE = 0.9
 
 
 @dataclass
@@ -262,6 +265,11 @@ class SegmentFitter:
                 # bias it by 10-25 % and scatter it by 15 % (benchmarks/README.md); gravity (in
                 # the air) and the ground (rolling) add to it.
                 sig_rad.append(0.15 * b.radius_px + 0.5 if use_size else math.inf)
+        # The centres' apparent height (a roll's) is told from depth where the cameras see the
+        # ball together: where one camera alone sees a part of the window, that camera's own
+        # bias passes for it (see _fit.APPARENT_HEIGHT_PRIOR_RADII).
+        together = (not use_size
+                    and sum(len(o.blobs) >= 2 for o in window) >= TOGETHER_SHARE * len(window))
         # One camera: the depth comes from the ball's size and from gravity's curvature, which
         # a vertical Magnus force can mimic: the spin is held closer to zero than with two.
         data = pad_observations(np.array(cams), np.array(ts), np.array(uv), np.array(sig),
@@ -272,9 +280,9 @@ class SegmentFitter:
                                 end_knot=None if end_knot is None else
                                 (end_knot[0] - t_ref, end_knot[1], end_knot[2]),
                                 bias_px=centre_bias_px(rad, whole),
-                                height_prior_m=(HELD_HEIGHT_M if use_size else
-                                                APPARENT_HEIGHT_PRIOR_RADII
-                                                * self.goal.ball_radius_m))
+                                height_prior_m=(APPARENT_HEIGHT_PRIOR_RADII
+                                                * self.goal.ball_radius_m if together
+                                                else HELD_HEIGHT_M))
         held = jax.device_put(np.asarray(HELD_HEIGHT_M))
         starts = {}
         for rolling in models:
@@ -299,7 +307,7 @@ class SegmentFitter:
             p0, v0 = starts[rolling]
             theta0 = initial_theta(rolling, p0, v0)
             r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, data))
-            lifted = rolling and not use_size
+            lifted = rolling and together
             if lifted and _rms_px(r, sig) > LONE_GROUND_RMS_PX:
                 # The centres' apparent height is solved for only where a common height
                 # explains the images: one camera's centres off alone (a hand over its view of
