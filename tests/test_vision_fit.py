@@ -986,3 +986,87 @@ def test_a_segment_whose_latest_window_fails_is_fitted_where_it_passed_the_goal(
     (d,) = judge._finalise(track, state, None)
     assert d.verdict is Verdict.NO_GOAL and np.isfinite(d.uncertainty_m)
     assert abs(d.margin_m - truth.margin_m) < 3 * d.uncertainty_m + 0.002
+
+
+def _plain_levenberg_marquardt(self, theta0, aero, cams, obs, count_rejected=False):
+    # The fit's Levenberg-Marquardt written as one step an iteration, every iteration
+    # differentiating at its theta (a rejected step's too): what `TrackFitter` computes.
+    import jax
+    import jax.numpy as jnp
+
+    from vision._fit import HUBER_DELTA
+
+    def evaluate(th):
+        res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
+        stacked = jnp.concatenate([res.ravel(), self._knot(grid, rate, obs),
+                                   self._prior(th, obs)])
+        return (stacked, grid), (stacked, res, grid, rate)
+
+    def robust_cost(r):
+        a = jnp.abs(r)
+        return jnp.sum(jnp.where(a <= HUBER_DELTA, 0.5 * r * r,
+                                 HUBER_DELTA * (a - 0.5 * HUBER_DELTA)))
+
+    def body(carry):
+        theta, lam, it, progress, rejected, _ = carry
+        (jac, j_grid), (r, res, grid, rate) = jax.jacfwd(evaluate, has_aux=True)(theta)
+        a = jnp.abs(r)
+        w = jnp.where(a <= HUBER_DELTA, 1.0, HUBER_DELTA / jnp.maximum(a, 1e-12))
+        jw = jac * w[:, None]
+        hess = jac.T @ jw
+        grad = jw.T @ r
+        damped = hess + lam * (jnp.diag(jnp.diag(hess)) + 1e-9 * jnp.eye(9))
+        step = -jnp.linalg.solve(damped, grad)
+        current = robust_cost(r)
+        new_cost = robust_cost(evaluate(theta + step)[1][0])
+        better = new_cost < current
+        lam = jnp.where(better, lam * 0.3, lam * 5.0)
+        progress = jnp.where(better, (current - new_cost) / jnp.maximum(new_cost, 1e-12), 1.0)
+        progress = jnp.where(lam > 1e8, 0.0, progress)
+        return (jnp.where(better, theta + step, theta), lam, it + 1, progress,
+                rejected + jnp.where(better, 0, 1), (theta, jac, w, res, grid, rate, j_grid))
+
+    m, n_grid = obs.mask.shape[0], self.num_steps + 1
+    z = theta0.dtype
+    blank = (theta0, jnp.zeros((3 * m + 15, 9), z), jnp.zeros((3 * m + 15,), z),
+             jnp.zeros((m, 3), z), jnp.zeros((n_grid, 9), z), jnp.zeros((n_grid, 9), z),
+             jnp.zeros((n_grid, 9, 9), z))
+    init = (theta0, jnp.asarray(1e-3, z), jnp.asarray(0), jnp.asarray(1.0, z),
+            jnp.asarray(0), blank)
+    _, _, it, _, rejected, last = jax.lax.while_loop(
+        lambda c: (c[2] < self.max_iterations) & (c[3] > 1e-7), body, init)
+    return last, rejected if count_rejected else it
+
+
+def test_rejected_steps_reuse_the_derivatives_and_the_fit_is_the_plain_one():
+    # A ball at rest 2 cm over the line fitted in the air (the judge fits both models near
+    # the ground): its spin is not seen, and the damped steps are rejected again and again
+    # as the fit creeps along. The judge's loop differentiates only where a step was taken;
+    # its fit must be the one-step-an-iteration loop's, iteration for iteration.
+    from vision._fit import TrackFitter
+
+    class Plain(TrackFitter):
+        def _levenberg_marquardt(self, theta0, aero, cams, obs):
+            return _plain_levenberg_marquardt(self, theta0, aero, cams, obs)
+
+    class Rejections(TrackFitter):
+        def _levenberg_marquardt(self, theta0, aero, cams, obs):
+            return _plain_levenberg_marquardt(self, theta0, aero, cams, obs, True)
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    ball = np.array([0.3, 0.0, 0.11])
+    ball[1] += 0.02 - float(GOAL.box_depth_m(ball))
+    times = np.arange(0.0, fitter.window_s, 1 / FPS)
+    path = BallPath(times, np.tile(ball, (len(times), 1)), np.zeros((len(times), 3)),
+                    np.zeros((len(times), 3)), np.zeros(len(times), int))
+    obs = _observe(path, cams, times, 0.3, np.random.default_rng(11), fitter.max_obs)
+    theta0 = initial_theta(False, ball + 0.01, (0.1, 0.05, 0.0))
+    a = fitter.air
+    kw = dict(rolling=a.rolling, step_s=a.step_s, num_steps=a.num_steps)
+    judged, plain = _fit(a, theta0, cams, obs), _fit(Plain(**kw), theta0, cams, obs)
+    assert int(_fit(Rejections(**kw), theta0, cams, obs).iterations) >= 5
+    assert int(judged.iterations) == int(plain.iterations)
+    for name in ("theta", "covariance", "chi2", "grid_state", "residuals", "bias_covariance"):
+        np.testing.assert_allclose(getattr(judged, name), getattr(plain, name), rtol=1e-9,
+                                   atol=1e-12, err_msg=name)

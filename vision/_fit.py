@@ -321,7 +321,11 @@ class TrackFitter(eqx.Module):
         # Gauss-Newton on the IRLS-weighted residuals with Levenberg-Marquardt damping. Each
         # iteration's forward-mode derivatives also carry the grid's, so the solution's
         # sensitivities come from the loop (at its last evaluated point: converged, the step
-        # after it changes the cost by less than a part in 10^7).
+        # after it changes the cost by less than a part in 10^7). The derivatives are taken
+        # where a step was accepted: a rejected one is retried from the same point with more
+        # damping (near a minimum, nearly half of the 60 iterations of a ball at rest fitted
+        # in the air: its fit's CPU 0.4-0.6 of differentiating at every iteration, the same
+        # numbers bit for bit; benchmarks/README.md).
         def evaluate(th):
             res, grid, rate = self._residuals_and_grid(th, aero, cams, obs)
             stacked = jnp.concatenate([res.ravel(), self._knot(grid, rate, obs),
@@ -350,18 +354,33 @@ class TrackFitter(eqx.Module):
             jw = jac * w[:, None]
             hess = jac.T @ jw
             grad = jw.T @ r
-            damped = hess + lam * (jnp.diag(jnp.diag(hess)) + 1e-9 * jnp.eye(9))
-            step = -jnp.linalg.solve(damped, grad)
             current = robust_cost(r)
-            new_cost = robust_cost(primal(theta + step))
-            better = new_cost < current
-            new_theta = jnp.where(better, theta + step, theta)
-            lam = jnp.where(better, lam * 0.3, lam * 5.0)
-            gain = (current - new_cost) / jnp.maximum(new_cost, 1e-12)
-            progress = jnp.where(better, gain, 1.0)
-            progress = jnp.where(lam > 1e8, 0.0, progress)
+
+            # Steps from theta with the damping raised until one lowers the cost: a rejected
+            # step leaves theta as it was, so its derivatives serve the next try (each try
+            # one iteration, as one step an iteration would count it).
+            def trying(inner):
+                _, _, it, _, progress, better = inner
+                return (it < self.max_iterations) & (progress > 1e-7) & ~better
+
+            def attempt(inner):
+                lam, _, it, cost, _, _ = inner
+                damped = hess + lam * (jnp.diag(jnp.diag(hess)) + 1e-9 * jnp.eye(9))
+                step = -jnp.linalg.solve(damped, grad)
+                new_cost = robust_cost(primal(theta + step))
+                better = new_cost < current
+                new_theta = jnp.where(better, theta + step, theta)
+                lam = jnp.where(better, lam * 0.3, lam * 5.0)
+                gain = (current - new_cost) / jnp.maximum(new_cost, 1e-12)
+                progress = jnp.where(better, gain, 1.0)
+                progress = jnp.where(lam > 1e8, 0.0, progress)
+                return lam, new_theta, it + 1, jnp.minimum(new_cost, current), progress, better
+
+            lam, new_theta, it, cost, progress, _ = jax.lax.while_loop(
+                trying, attempt, attempt((lam, theta, it, cost, jnp.asarray(1.0, theta.dtype),
+                                          jnp.asarray(False))))
             last = (theta, jac, w, res, grid, rate, j_grid)
-            return new_theta, lam, it + 1, jnp.minimum(new_cost, current), progress, last
+            return new_theta, lam, it, cost, progress, last
 
         m = obs.mask.shape[0]
         n_grid = self.num_steps + 1
