@@ -485,7 +485,7 @@ _fit_jit = eqx.filter_jit(lambda fitter, theta0, aero, cams, obs:
 def fit_segment(fitter: TrackFitter, theta0, aero: Aero, cams: CameraStack,
                 obs: Observations) -> FitResult:
     """Jitted :meth:`TrackFitter.fit` (one compile per fitter and observation size)."""
-    return _fit_jit(fitter, jax.device_put(np.asarray(theta0, float)), aero, cams, obs)
+    return _fit_jit(fitter, np.asarray(theta0, float), aero, cams, obs)
 
 
 def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0, 0.0)):
@@ -527,15 +527,14 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
         return np.concatenate([a, np.full((pad,) + shape, fill, a.dtype)])
 
     mask = np.concatenate([np.ones(n, bool), np.zeros(pad, bool)])
-    put = jax.device_put
     knot_t, knot_p, whiten = np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
     for i, k in enumerate((knot, end_knot)):
         if k is not None:
             knot_t[i], knot_p[i] = float(k[0]), np.asarray(k[1], float)
             whiten[i] = np.linalg.inv(np.linalg.cholesky(np.asarray(k[2]) + 1e-12 * np.eye(3)))
-    return Observations(put(p(camera, 0)), put(p(t_s, 0.0)), put(p(uv_px, 0.0, (2,))),
-                        put(p(sigma_px, 1.0)), put(p(radius_px, 0.0)),
-                        put(p(sigma_radius_px, math.inf)), put(mask),
-                        put(np.asarray(spin_prior_radps, float)), put(np.asarray(knot_t)),
-                        put(knot_p), put(whiten), put(p(bias_px, 0.0)),
-                        put(np.asarray(height_prior_m, float)))
+    # (NumPy arrays: the jitted fit takes them as they are, the same values and types; a
+    # ``jax.device_put`` of each costs about 85 us, a millisecond a fit.)
+    return Observations(p(camera, 0), p(t_s, 0.0), p(uv_px, 0.0, (2,)), p(sigma_px, 1.0),
+                        p(radius_px, 0.0), p(sigma_radius_px, math.inf), mask,
+                        np.asarray(spin_prior_radps, float), knot_t, knot_p, whiten,
+                        p(bias_px, 0.0), np.asarray(height_prior_m, float))
