@@ -376,9 +376,11 @@ class TrackFitter(eqx.Module):
                 progress = jnp.where(lam > 1e8, 0.0, progress)
                 return lam, new_theta, it + 1, jnp.minimum(new_cost, current), progress, better
 
+            # (The first try always runs: the outer loop only starts an iteration below
+            # the cap, with progress.)
             lam, new_theta, it, cost, progress, _ = jax.lax.while_loop(
-                trying, attempt, attempt((lam, theta, it, cost, jnp.asarray(1.0, theta.dtype),
-                                          jnp.asarray(False))))
+                trying, attempt, (lam, theta, it, cost, jnp.asarray(1.0, theta.dtype),
+                                  jnp.asarray(False)))
             last = (theta, jac, w, res, grid, rate, j_grid)
             return new_theta, lam, it, cost, progress, last
 
