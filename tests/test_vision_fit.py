@@ -93,44 +93,9 @@ def test_fit_recovers_a_curling_shot_and_its_crossing():
     assert np.hypot(err[0], err[2]) < 0.005
 
 
-def test_rolling_fit_and_the_stopping_margin():
-    # A ball rolling to rest 2 cm past the line (rolling resistance 0.13, not the prior's 0.1).
-    cams = _cams()
-    model = RollingBall(rolling_resistance=0.13)
-    from kickopt._integrate import RK4
-
-    y0 = np.array([0.3, -2.0, 0.11, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    # Launch speed chosen so that it stops at y = r + 0.02.
-    lo, hi = 0.5, 5.0
-    integ = RK4(step_s=2e-3, t_max_s=4.0)
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        y0[4], y0[6] = mid, -mid / 0.11
-        _, ys, _ = integrate_samples(model, y0, -1e9, integ)
-        end = np.asarray(ys)[-1, 1]
-        lo, hi = (mid, hi) if end < 0.13 else (lo, mid)
-    _, ys, _ = integrate_samples(model, y0, -1e9, integ)
-    ts = np.arange(1, len(ys) + 1) * 2e-3
-    states = np.vstack([y0, np.asarray(ys)])
-    path = BallPath(np.concatenate([[0.0], ts]), states[:, :3], states[:, 3:6], states[:, 6:9],
-                    np.zeros(len(states), int))
-    truth = law10_truth(path, GOAL)
-    assert truth.margin_m == pytest.approx(0.02, abs=1e-3)
-    fitter = SegmentFitter(cams, GOAL, "football")
-    # The judge's window: the last 0.3 s before the ball comes to rest (at about 2.3 s).
-    t_rest = float(path.t_s[np.argmax(np.linalg.norm(path.velocity_mps, axis=1) < 0.02)])
-    times = np.arange(t_rest - fitter.window_s + 0.01, t_rest, 1 / FPS)
-    rng = np.random.default_rng(5)
-    obs = _observe(path, cams, times, 0.4, rng, fitter.max_obs)
-    p0, v0 = path.state_at(times[0])
-    r = _fit(fitter.ground, initial_theta(True, p0, v0), cams, obs)
-    fit = _assess_window(r, True, times, 0.4)
-    assert fit.margin_m == pytest.approx(0.02, abs=max(4 * fit.margin_sigma_m, 0.002))
-    assert fit.margin_sigma_m < 0.005
-
-
 def _roll_to_rest_2cm_over(x_m=0.3):
-    # A ball rolling to rest 2 cm past the line (rolling resistance 0.13).
+    # A ball rolling to rest 2 cm past the line (rolling resistance 0.13): its launch speed
+    # bisected so that it stops at y = r + 0.02.
     model = RollingBall(rolling_resistance=0.13)
     from kickopt._integrate import RK4
 
@@ -147,6 +112,25 @@ def _roll_to_rest_2cm_over(x_m=0.3):
     states = np.vstack([y0, np.asarray(ys)])
     return BallPath(np.concatenate([[0.0], ts]), states[:, :3], states[:, 3:6], states[:, 6:9],
                     np.zeros(len(states), int))
+
+
+def test_rolling_fit_and_the_stopping_margin():
+    # A ball rolling to rest 2 cm past the line (rolling resistance 0.13, not the prior's 0.1).
+    cams = _cams()
+    path = _roll_to_rest_2cm_over()
+    truth = law10_truth(path, GOAL)
+    assert truth.margin_m == pytest.approx(0.02, abs=1e-3)
+    fitter = SegmentFitter(cams, GOAL, "football")
+    # The judge's window: the last 0.3 s before the ball comes to rest (at about 2.3 s).
+    t_rest = float(path.t_s[np.argmax(np.linalg.norm(path.velocity_mps, axis=1) < 0.02)])
+    times = np.arange(t_rest - fitter.window_s + 0.01, t_rest, 1 / FPS)
+    rng = np.random.default_rng(5)
+    obs = _observe(path, cams, times, 0.4, rng, fitter.max_obs)
+    p0, v0 = path.state_at(times[0])
+    r = _fit(fitter.ground, initial_theta(True, p0, v0), cams, obs)
+    fit = _assess_window(r, True, times, 0.4)
+    assert fit.margin_m == pytest.approx(0.02, abs=max(4 * fit.margin_sigma_m, 0.002))
+    assert fit.margin_sigma_m < 0.005
 
 
 def test_a_roll_whose_centres_read_low_in_both_cameras_keeps_its_margin():

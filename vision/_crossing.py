@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import jax
 import numpy as np
 
 from kickopt._models import Aero
@@ -268,8 +267,7 @@ class SegmentFitter:
         # The centres' apparent height (a roll's) is told from depth where the cameras see the
         # ball together: where one camera alone sees a part of the window, that camera's own
         # bias passes for it (see _fit.APPARENT_HEIGHT_PRIOR_RADII).
-        together = (not use_size
-                    and sum(len(o.blobs) >= 2 for o in window) >= TOGETHER_SHARE * len(window))
+        together = sum(len(o.blobs) >= 2 for o in window) >= TOGETHER_SHARE * len(window)
         # One camera: the depth comes from the ball's size and from gravity's curvature, which
         # a vertical Magnus force can mimic: the spin is held closer to zero than with two.
         data = pad_observations(np.array(cams), np.array(ts), np.array(uv), np.array(sig),
@@ -283,7 +281,6 @@ class SegmentFitter:
                                 height_prior_m=(APPARENT_HEIGHT_PRIOR_RADII
                                                 * self.goal.ball_radius_m if together
                                                 else HELD_HEIGHT_M))
-        held = jax.device_put(np.asarray(HELD_HEIGHT_M))
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
@@ -314,8 +311,8 @@ class SegmentFitter:
                 # the ball) are not the contact's shade, and a height fitted to them would move
                 # the other camera's ball along its ray.
                 lifted = False
-                r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack,
-                                          data._replace(height_prior_m=held)))
+                held = data._replace(height_prior_m=np.asarray(HELD_HEIGHT_M, float))
+                r = _to_numpy(fit_segment(fitter, theta0, self.aero, self.stack, held))
             score = float(r.chi2) + 2.0 * ((6 if lifted else 5) if rolling else 9)
             if not rolling and len(models) > 1:
                 # A flight through the ground is no ball's: the ground model is kept then.
@@ -536,9 +533,7 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         cc = dcross @ (cov + r.bias_covariance) @ dcross.T + extra * along @ along.T
         crossing_sigma = (math.sqrt(max(cc[0, 0], 0)), math.sqrt(max(cc[2, 2], 0)))
         through_mouth = entry_face(goal, _interp(r, np.array([lo]))[0][0, :3]) == (1, 0)
-    n_obs = len(sigma_px)
-    res_px = r.residuals[:n_obs, :2] * sigma_px[:, None]
-    rms = float(np.sqrt(np.mean(res_px**2))) if n_obs else math.nan
+    rms = rms_all if len(sigma_px) else math.nan
     # The fitted path on the observed span (for the track output), with its uncertainty.
     t_out = np.arange(t_first, t_end + 1e-9, max(1.0 / 240.0, span / 200.0))
     st_out, jc_out = _interp(r, t_out)

@@ -81,8 +81,6 @@ WHOLE_BLOB_RATIO = 0.9
 # quarter of the radius: a ball whose lower half is lost altogether reads 4/(3 pi) = 0.42
 # of the radius high (the half-disc's centroid), about 1.7 sigma.
 APPARENT_HEIGHT_PRIOR_RADII = 0.25
-
-
 # A ``height_prior_m`` at or under this holds the apparent height at the ball's.
 HELD_HEIGHT_M = 1e-3
 
@@ -256,8 +254,7 @@ class TrackFitter(eqx.Module):
         pos = state[:, :3]
         if self.rolling:
             # The centres' apparent height above the ball's (theta[2], unused by the roll).
-            lift = jnp.where(obs.height_prior_m > HELD_HEIGHT_M, theta[2], 0.0)
-            pos = pos + jnp.stack([jnp.zeros_like(lift), jnp.zeros_like(lift), lift])[None]
+            pos = pos.at[:, 2].add(jnp.where(obs.height_prior_m > HELD_HEIGHT_M, theta[2], 0.0))
 
         def one(p, c):
             uv = project_jax(p[None], cams.rotation[c], cams.tvec[c], cams.K[c],
