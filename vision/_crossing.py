@@ -27,6 +27,7 @@ from ._camera import pinhole_radius_px, pixel_rays
 from ._fit import (
     APPARENT_HEIGHT_PRIOR_RADII,
     HELD_HEIGHT_M,
+    NO_SPEED_PRIOR_MPS,
     SPIN_PRIOR_RADPS,
     CameraStack,
     FitResult,
@@ -37,9 +38,18 @@ from ._fit import (
     pad_observations,
 )
 from ._goal import GoalFrame
+from ._linalg import solve
 from ._motion import REST_SPEED_MPS
-from ._reconstruct import point_from_size
-from ._track import Track, at_rest, ends_at_rest, kinematic_fit, kinematic_fit_free
+from ._reconstruct import Point3, point_from_size
+from ._track import (
+    MAX_SPEED_MPS,
+    Track,
+    at_rest,
+    ends_at_rest,
+    kinematic_fit,
+    kinematic_fit_free,
+    ray_only,
+)
 
 # What the fit's covariance does not contain: calibration and detector biases, m.
 SYSTEMATIC_SIGMA_M = 0.002
@@ -66,6 +76,13 @@ LONE_FLIGHT_CHI2_EXCESS = 9.0
 # The share of a window's observations seen by two or more cameras for a roll's apparent
 # height to be solved for: all but a frame or two in ten.
 TOGETHER_SHARE = 0.9
+# The fastest a kicked ball spins, rad/s: about 10 rev/s on curled kicks (Asai et al. 2007,
+# as for vision._fit.SPIN_PRIOR_RADPS). At a contact with the ground, a post or the bar the
+# ball gains no energy: the most its speed can grow by is its spin's energy, all of it turned
+# into speed (a hollow sphere's, I = 2/3 m r^2).
+MAX_SPIN_RADPS = 2.0 * math.pi * 10.0
+# How many standard errors of a fit's speed at a contact it may exceed that bound by.
+SPEED_LIMIT_SIGMAS = 3.0
 
 
 @dataclass
@@ -127,6 +144,9 @@ class SegmentFit:
     # Every camera saw the ball still at the window's end (it came to rest there, however it
     # moved before: a ball that a keeper's hands or a wall stop).
     ends_at_rest: bool = False
+    # One camera alone saw the fitted window (its depth along the rays is that camera's
+    # scale: the ball's size, gravity, and any contact pinned from other cameras).
+    lone: bool = False
 
 
 def came_to_rest(rolling: bool, reach_v_mps: np.ndarray | None, window: list) -> bool:
@@ -194,7 +214,8 @@ class SegmentFitter:
 
     def fit(self, track: Track, segment: int, *, closed: bool,
             after_flight: bool = False, knot=None, end_knot=None,
-            until_s: float | None = None) -> SegmentFit | None:
+            until_s: float | None = None, pins: tuple[bool, bool] = (False, False),
+            speed_limit_mps: float | None = None) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -210,6 +231,13 @@ class SegmentFitter:
             until_s: fit the window that ends at the last observation at or before this time,
                 s (the segment's part nearest the goal; its path then ends there), or None
                 for the latest.
+            pins: whether ``knot`` and ``end_knot`` come from fits of two cameras or more:
+                such a knot pins a lone camera's path along its rays (see
+                :meth:`_depth_scale_doubt`).
+            speed_limit_mps: the fastest the ball can leave the contact that began the
+                segment (a passive one: see :func:`passive_speed_limit`), or None. A model
+                whose speed at ``knot`` exceeds it by more than SPEED_LIMIT_SIGMAS standard
+                errors is not the ball's (unless no model keeps to it).
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -280,10 +308,30 @@ class SegmentFitter:
                                 bias_px=centre_bias_px(rad, whole),
                                 height_prior_m=(APPARENT_HEIGHT_PRIOR_RADII
                                                 * self.goal.ball_radius_m if together
-                                                else HELD_HEIGHT_M))
+                                                else HELD_HEIGHT_M),
+                                # A lone camera's path from a contact that other cameras
+                                # placed: along its rays the images leave the velocity free
+                                # for a few frames; the ball left the contact no faster than
+                                # it can.
+                                speed_prior_mps=(speed_limit_mps or MAX_SPEED_MPS)
+                                if use_size and knot is not None and pins[0]
+                                else NO_SPEED_PRIOR_MPS)
         starts = {}
         for rolling in models:
             points = [o.point for o in window]
+            if use_size and knot is not None and pins[0]:
+                # A contact placed by other cameras begins the window: the path leaves it along
+                # this camera's rays (their depths the tracker's, which may have drifted).
+                k_start = kinematic_fit(
+                    [Point3(knot[0], np.asarray(knot[1], float), np.asarray(knot[2], float)
+                            + SYSTEMATIC_SIGMA_M**2 * np.eye(3), ())]
+                    + [ray_only(self.cameras[k], o) for o in window for k in o.blobs],
+                    self.goal.ball_radius_m, t_ref=t_ref, on_ground=rolling,
+                    # (Along the rays the images give a few frames' velocity no bound: the
+                    # fastest the ball can leave the contact gives one.)
+                    speed_sigma_mps=speed_limit_mps or MAX_SPEED_MPS)
+                starts[rolling] = (k_start.position_m, k_start.velocity_mps)
+                continue
             if use_size:
                 k_cam = next(iter(cams_seen))
                 if not rolling:
@@ -299,6 +347,7 @@ class SegmentFitter:
                                * (t_ref - k_start.t_s))
         best = None
         flight_chi2 = None
+        scored = []
         for rolling in models:
             fitter = self.ground if rolling else self.air
             p0, v0 = starts[rolling]
@@ -322,6 +371,15 @@ class SegmentFitter:
                 if through_ground:
                     score = math.inf
                 flight_chi2 = math.inf if through_ground else float(r.chi2)
+            scored.append([score, rolling, r])
+        if speed_limit_mps is not None and knot is not None:
+            # (t_ref is the knot's time: the state there is the ball's as it left the contact.)
+            faster = [too_fast(r, speed_limit_mps) for _, _, r in scored]
+            if not all(faster):
+                for entry, fast in zip(scored, faster, strict=True):
+                    if fast:
+                        entry[0] = math.inf
+        for score, rolling, r in scored:
             if best is None or score < best[0]:
                 best = (score, rolling, r)
         _, rolling, r = best
@@ -340,7 +398,23 @@ class SegmentFitter:
                      and (flight_chi2 is None
                           or flight_chi2 - float(r.chi2) >= LONE_FLIGHT_CHI2_EXCESS))
         if use_size and not on_ground:
-            fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling)
+            pinned = [k for k, by_pairs in zip((knot, end_knot), pins, strict=True)
+                      if k is not None and by_pairs]
+            fit = self._depth_scale_doubt(fit, self.cameras[next(iter(cams_seen))], rolling,
+                                          pinned)
+            flights = [(score, r_f) for score, rolling_f, r_f in scored
+                       if not rolling_f and math.isfinite(score)]
+            if pinned and rolling and flights:
+                # Pinned, the roll's scale is known; not that it rolls: a flight from the same
+                # contact along the same rays explains the images too (they cannot rule it
+                # out: not on the ground without doubt), and its margin is as likely.
+                alt = assess(flights[0][1], self.goal, track.id, segment, False, t_ref, t_first,
+                             t_end, t_last - t_ref, np.array(sig),
+                             reach_s=min(3.0 / self.slowest_fps, 0.09))
+                fit.margin_sigma_m = max(fit.margin_sigma_m,
+                                         math.hypot(alt.margin_sigma_m,
+                                                    alt.margin_m - fit.margin_m))
+        fit.lone = use_size
         fit.at_rest = rolling and at_rest(window)
         fit.ends_at_rest = came_to_rest(rolling, fit.reach_v_mps, window)
         if use_size and fit.at_rest:
@@ -370,7 +444,8 @@ class SegmentFitter:
         fit.margin_sigma_m = math.hypot(fit.margin_sigma_m, float(per_px * blob.sigma_px))
         return fit
 
-    def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera, rolling: bool) -> SegmentFit:
+    def _depth_scale_doubt(self, fit: SegmentFit, camera: Camera, rolling: bool,
+                           pinned=()) -> SegmentFit:
         """Add what one camera cannot see to a lone camera's margin: the scale of the path
         along its rays. The ball's size fixes it only to its spread (shading, blur and
         compression: benchmarks/README.md), and gravity's curvature only as well
@@ -379,20 +454,33 @@ class SegmentFitter:
         added to its uncertainty (a ball it could put outside the posts is no certain goal,
         nor one it could put inside them a certain miss). On the ground the ray meets the
         ground's plane where the fit put it; but the size cannot tell that ball from one in
-        the air nearer the camera on the same rays, so nearer scales count there."""
+        the air nearer the camera on the same rays, so nearer scales count there.
+
+        A contact pinned by other cameras (``pinned``: knots ``(t_s, position_m,
+        covariance_m2)`` from fits of two cameras or more, in the fitted window) is a point
+        of the path known without this camera's scale: a path scaled by ``s`` misses it by
+        ``(s - 1)`` times its distance from the camera, so the scale is known to that
+        knot's error along the ray over the distance too; the two are combined."""
         if fit.path_m is None or len(fit.path_m) == 0:
             return fit
         c = camera.centre_m
+        info = 1.0 / LONE_SCALE_SIGMA**2
+        for _, p_k, cov_k in pinned:
+            u = np.asarray(p_k, float) - c
+            cov = np.asarray(cov_k, float) + SYSTEMATIC_SIGMA_M**2 * np.eye(3)
+            if np.all(np.isfinite(cov)):
+                info += float(u @ solve(cov, u))
+        sigma_scale = 1.0 / math.sqrt(info)
         spread = 0.0
-        scales = ((1.0 - LONE_SCALE_SIGMA,) if rolling else
-                  (1.0 - LONE_SCALE_SIGMA, 1.0 + LONE_SCALE_SIGMA))
+        scales = ((1.0 - sigma_scale,) if rolling else
+                  (1.0 - sigma_scale, 1.0 + sigma_scale))
         for scale in scales:
             scaled = c + scale * (fit.path_m - c)
             spread = max(spread, abs(float(np.max(self.goal.box_depth_m(scaled)))
                                      - fit.margin_m))
         fit.margin_sigma_m = math.sqrt(fit.margin_sigma_m**2 + spread**2)
         if fit.crossing_m is not None and fit.crossing_sigma_m is not None:
-            d = (fit.crossing_m - c) * LONE_SCALE_SIGMA
+            d = (fit.crossing_m - c) * sigma_scale
             fit.crossing_sigma_m = (math.hypot(fit.crossing_sigma_m[0], d[0]),
                                     math.hypot(fit.crossing_sigma_m[1], d[2]))
         return fit
@@ -415,7 +503,6 @@ class SegmentFitter:
         the plane of the ball's centre; in the air, the scale about the camera at which the
         points fall with gravity's acceleration (positions, and so accelerations, scale with
         their distance from the camera along its rays)."""
-        from ._reconstruct import Point3
 
         c = camera.centre_m
         r = self.goal.ball_radius_m
@@ -613,6 +700,55 @@ def _depth_gradient(goal: GoalFrame, p: np.ndarray) -> np.ndarray:
         d[i] = eps
         out[i] = (goal.box_depth_m(p + d) - goal.box_depth_m(p - d)) / (2 * eps)
     return out
+
+
+def too_fast(r: FitResult, limit_mps: float, t_s: float = 0.0) -> bool:
+    """Whether a fit's speed at a time (since its reference time; 0: the contact it starts
+    at) exceeds a limit by more than SPEED_LIMIT_SIGMAS of its standard errors."""
+    state, jac = _interp(r, np.array([t_s]))
+    v = state[0, 3:6]
+    speed = float(np.linalg.norm(v))
+    if speed <= limit_mps:
+        return False
+    u = v / speed
+    j = u @ jac[0, 3:6]
+    sigma = math.sqrt(max(float(j @ r.covariance @ j), 0.0))
+    return speed - SPEED_LIMIT_SIGMAS * sigma > limit_mps
+
+
+def passive_speed_limit(before: SegmentFit, t_next_s: float, frame_s: float,
+                        goal: GoalFrame) -> float | None:
+    """The fastest the ball can leave a contact with the ground, a post or the bar.
+
+    Such a contact gives the ball no energy: it leaves no faster than it came, but for its
+    spin's energy turned into speed (at most MAX_SPIN_RADPS; a hollow sphere's rotational
+    energy is 1/3 m (w r)^2). The contact is at such a surface where the earlier segment's
+    path meets it before the later segment's first observation, or within a frame after it
+    (the ball's blob as it lands, flattened in its shadow or on the line, may leave the
+    earlier path a frame early, and the tracker cut there). A contact off anything else (the
+    net, a keeper, a player's boot, which may add speed) has no limit, nor a roll's (it
+    touches the ground throughout).
+
+    Arguments:
+        before: the earlier segment's fit (its path followed past its last observation).
+        t_next_s: the later segment's first observation, s.
+        frame_s: the frame interval, s.
+        goal: the goal frame.
+
+    Returns:
+        The speed, m/s, or None where the contact is not known to be at such a surface.
+    """
+    if (before.reach_t_s is None or before.rolling or not math.isfinite(before.margin_sigma_m)
+            or not np.all(np.isfinite(before.reach_m))):
+        return None
+    span = before.reach_t_s <= t_next_s + frame_s + 1e-9
+    pos, vel = before.reach_m[span], before.reach_v_mps[span]
+    r = goal.ball_radius_m
+    touch = (pos[:, 2] <= r) | (goal.post_bar_distance_m(pos) <= r)
+    if not np.any(touch):
+        return None
+    v = float(np.linalg.norm(vel[int(np.argmax(touch))]))
+    return math.sqrt(v * v + (2.0 / 3.0) * (MAX_SPIN_RADPS * r) ** 2)
 
 
 def contact_knot(before: SegmentFit, t_next_s: float, v_next_mps: np.ndarray, goal: GoalFrame):

@@ -83,6 +83,9 @@ WHOLE_BLOB_RATIO = 0.9
 APPARENT_HEIGHT_PRIOR_RADII = 0.25
 # A ``height_prior_m`` at or under this holds the apparent height at the ball's.
 HELD_HEIGHT_M = 1e-3
+# The starting velocity's prior where none is given, m/s: none in effect (the position's, in
+# the scaled unknowns, is as wide).
+NO_SPEED_PRIOR_MPS = 1e4
 
 
 def centre_bias_px(radius_px, expected_radius_px):
@@ -134,6 +137,9 @@ class Observations(NamedTuple):
             image axis), px: :data:`CENTRE_BIAS_RADII` of its radius unless given.
         height_prior_m: rolling fits only: the prior's 1 sigma of the height the centres
             read above (or below) the ball's, m (scalar; small: held at the ball's).
+        speed_prior_mps: the prior's 1 sigma of each component of the starting velocity
+            (zero mean), m/s (scalar; the default, :data:`NO_SPEED_PRIOR_MPS`, none in
+            effect): the fastest a ball can go where the images leave a direction free.
     """
 
     camera: Int[Array, " M"]
@@ -149,6 +155,7 @@ class Observations(NamedTuple):
     knot_whiten: Float[Array, "2 3 3"]
     bias_px: Float[Array, " M"]
     height_prior_m: Float[Array, ""]
+    speed_prior_mps: Float[Array, ""]
 
 
 class FitResult(NamedTuple):
@@ -299,11 +306,14 @@ class TrackFitter(eqx.Module):
         if self.rolling:
             # Unused unknowns pinned at zero; the rolling resistance as its prior says, and
             # the centres' apparent height as ``height_prior_m`` says.
+            v = obs.speed_prior_mps / VELOCITY_SCALE
             sig = jnp.asarray([1e3, 1e3, 1.0, 1e3, 1e3, 1e-3, 1.0, 1e-3, 1e-3], theta.dtype)
-            sig = sig.at[2].set(obs.height_prior_m)
+            sig = sig.at[2].set(obs.height_prior_m).at[3].set(v).at[4].set(v)
         else:
             s = obs.spin_prior_radps / SPIN_SCALE
-            sig = jnp.concatenate([jnp.full(6, 1e3, theta.dtype), jnp.full(3, s, theta.dtype)])
+            v = obs.speed_prior_mps / VELOCITY_SCALE
+            sig = jnp.concatenate([jnp.full(3, 1e3, theta.dtype), jnp.full(3, v, theta.dtype),
+                                   jnp.full(3, s, theta.dtype)])
         return theta / sig
 
     def loss(self, theta, aero, cams, obs):
@@ -503,13 +513,15 @@ def initial_theta(rolling: bool, position_m, velocity_mps, spin_radps=(0.0, 0.0,
 def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
                      size: int, spin_prior_radps: float = SPIN_PRIOR_RADPS,
                      knot=None, end_knot=None, bias_px=None,
-                     height_prior_m: float = HELD_HEIGHT_M) -> Observations:
+                     height_prior_m: float = HELD_HEIGHT_M,
+                     speed_prior_mps: float = NO_SPEED_PRIOR_MPS) -> Observations:
     """Observations padded (or cut, keeping the latest) to ``size``.
 
     ``knot``, ``end_knot``: ``(t_s, position_m, covariance_m2)`` of the contacts that began
     and ended the segment (times from the reference time, as ``t_s``), or None.
     ``bias_px``: each centre's bias (see :class:`Observations`), or None.
-    ``height_prior_m``: see :class:`Observations` (the default holds it at the ball's)."""
+    ``height_prior_m``: see :class:`Observations` (the default holds it at the ball's).
+    ``speed_prior_mps``: see :class:`Observations` (the default: none)."""
     n = len(t_s)
     if bias_px is None:
         bias_px = CENTRE_BIAS_RADII * np.asarray(radius_px, float)
@@ -536,4 +548,5 @@ def pad_observations(camera, t_s, uv_px, sigma_px, radius_px, sigma_radius_px,
     return Observations(p(camera, 0), p(t_s, 0.0), p(uv_px, 0.0, (2,)), p(sigma_px, 1.0),
                         p(radius_px, 0.0), p(sigma_radius_px, math.inf), mask,
                         np.asarray(spin_prior_radps, float), knot_t, knot_p, whiten,
-                        p(bias_px, 0.0), np.asarray(height_prior_m, float))
+                        p(bias_px, 0.0), np.asarray(height_prior_m, float),
+                        np.asarray(speed_prior_mps, float))

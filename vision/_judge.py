@@ -32,6 +32,7 @@ from ._crossing import (
     SegmentFitter,
     contact_knot,
     contact_knot_back,
+    passive_speed_limit,
 )
 from ._decision import (
     K_SIGMA,
@@ -363,17 +364,26 @@ class Judge:
         return parts
 
     def _fit(self, track: Track, segment: int, closed: bool,
-             end_knot=None, until_s: float | None = None) -> SegmentFit | None:
+             end_knot=None, until_s: float | None = None,
+             end_by_pairs: bool = False) -> SegmentFit | None:
+        # ``end_by_pairs``: ``end_knot`` comes from a fit of two cameras or more.
         start = time.perf_counter()
         # Whether the ball may have been in the air just before (unless the segment before
         # it was a roll that explains its images, or there was none).
         before = self.states[track.id].fits.get(segment - 1)
         rolled = (before is not None and before.rolling
                   and before.rms_px <= LONE_GROUND_RMS_PX)
+        knot = self._knot(track, segment, before)
+        # A contact placed by two cameras or more pins a lone camera's path after it; off
+        # the ground, a post or the bar the ball leaves it no faster than it came.
+        by_pairs = knot is not None and not before.lone
         fit = self.fitter.fit(track, segment, closed=closed,
                               after_flight=segment > 0 and not rolled,
-                              knot=self._knot(track, segment, before), end_knot=end_knot,
-                              until_s=until_s)
+                              knot=knot, end_knot=end_knot, until_s=until_s,
+                              pins=(by_pairs, end_by_pairs),
+                              speed_limit_mps=passive_speed_limit(
+                                  before, track.segment_points(segment)[0].t_s,
+                                  1.0 / self.fitter.fps, self.goal) if by_pairs else None)
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
         if fit is not None:
@@ -620,7 +630,8 @@ class Judge:
             end = contact_knot_back(after, obs[-1].t_s, v_prev)
             if end is None:
                 continue
-            self._refit_if_it_holds(track, state, k, closed=True, end_knot=end)
+            self._refit_if_it_holds(track, state, k, closed=True, end_knot=end,
+                                    end_by_pairs=not after.lone)
             # (The successor's own fit is not redone: its start was pinned when it was fitted.)
 
     def _refit_nearest(self, track: Track, state: _TrackState) -> None:

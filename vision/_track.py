@@ -132,10 +132,13 @@ class Kinematics:
 
 
 def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = None,
-                  on_ground: bool | None = None) -> Kinematics:
+                  on_ground: bool | None = None,
+                  speed_sigma_mps: float | None = None) -> Kinematics:
     """Fit ``p0 + v tau + a tau^2 / 2`` to points (GLS with their covariances), with the
     acceleration's prior: gravity in the air, none for a ball on the ground (``on_ground``;
-    None: as :func:`on_the_ground` finds the points)."""
+    None: as :func:`on_the_ground` finds the points), and where given a velocity's prior of
+    zero mean and ``speed_sigma_mps`` standard deviation per axis (the most a ball can move
+    at, where its points leave the velocity along some direction free)."""
     t_ref = points[-1].t_s if t_ref is None else t_ref
     pos = np.array([p.position_m for p in points])
     cov = np.array([p.covariance for p in points])
@@ -165,6 +168,8 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     if len(points) == 1:
         # One point: no velocity yet (a broad prior of the fastest kick).
         info[3:6, 3:6] += np.eye(3) / MAX_SPEED_MPS**2
+    if speed_sigma_mps is not None:
+        info[3:6, 3:6] += np.eye(3) / speed_sigma_mps**2
     covariance = inv(info + 1e-12 * np.eye(9))
     theta = covariance @ rhs
     return Kinematics(t_ref, theta[:3], theta[3:6], theta[6:], covariance, on_ground)
@@ -775,7 +780,7 @@ class Tracker:
                          + 3.0 * p.point.sigma_m + 3.0 * anchor.point.sigma_m)
                 if np.linalg.norm(p.point.position_m - anchor.point.position_m) > reach:
                     return None
-        rays = [_ray_only(self.cameras[k], o) for o in lone]
+        rays = [ray_only(self.cameras[k], o) for o in lone]
         points = rays + [p.point for p in pairs]
         if anchor is not None and anchor.segment == track.segments[-1].index:
             seg = track.segments[-1]
@@ -1133,7 +1138,7 @@ def kinematic_fit_free(points: list[Point3]) -> tuple[float, float]:
     return float(theta[2]), float(math.sqrt(max(cov[2, 2], 0.0)))
 
 
-def _ray_only(camera: Camera, obs: Observation) -> Point3:
+def ray_only(camera: Camera, obs: Observation) -> Point3:
     """A lone camera's observation as what it measured: its ray at its frame time (the point
     moved onto it), with no information along it (its depth was the track's prediction)."""
     from ._camera import pixel_rays
