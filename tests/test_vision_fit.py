@@ -312,6 +312,110 @@ def test_knot_pins_a_one_camera_segment_after_a_contact():
     assert errors["knot"][1] > 3 * errors["both"][1]
 
 
+def test_passive_speed_limit_is_the_landing_speed_and_its_spins_energy():
+    from vision._crossing import MAX_SPIN_RADPS, passive_speed_limit
+
+    # A ball falling at 15 m/s (and 6 m/s along the ground) seen last 1 cm above the ground:
+    # it lands 0.7 ms on, in the gap before the next segment's first observation or within a
+    # frame after it; it leaves no faster than it came but for its spin's energy.
+    r = GOAL.ball_radius_m
+    t = np.linspace(0.1, 0.1125, 51)
+    tau = t - 0.1
+    vel = np.stack([np.full_like(t, -6.0), np.full_like(t, 2.0), -15.0 - 9.81 * tau], axis=1)
+    pos = np.array([-1.9, 0.1, r + 0.01]) + np.cumsum(vel * (t[1] - t[0]), axis=0) - vel[0] \
+        * (t[1] - t[0])
+    before = _segment_fit(reach_t_s=t, reach_m=pos, reach_v_mps=vel,
+                          reach_cov_m2=np.tile(np.eye(3) * 1e-6, (len(t), 1, 1)))
+    k = int(np.argmax(pos[:, 2] <= r))
+    v_in = float(np.linalg.norm(vel[k]))
+    limit = np.sqrt(v_in**2 + (2.0 / 3.0) * (MAX_SPIN_RADPS * r) ** 2)
+    for t_next in (0.1042, 0.1004):  # after the landing; just before it (within a frame)
+        assert passive_speed_limit(before, t_next, 1 / 240, GOAL) == pytest.approx(limit)
+    assert limit < v_in + 1.5
+    # Off something in the air (the net, a keeper, a boot: it may add speed), or after a
+    # roll (on the ground throughout), or from a fit that holds nothing: no limit.
+    high = _segment_fit(reach_t_s=t, reach_m=pos + np.array([0.0, 0.0, 1.0]), reach_v_mps=vel,
+                        reach_cov_m2=before.reach_cov_m2)
+    assert passive_speed_limit(high, 0.1042, 1 / 240, GOAL) is None
+    rolled = _segment_fit(rolling=True, reach_t_s=t, reach_m=pos, reach_v_mps=vel,
+                          reach_cov_m2=before.reach_cov_m2)
+    assert passive_speed_limit(rolled, 0.1042, 1 / 240, GOAL) is None
+    lost = _segment_fit(margin_sigma_m=np.inf, reach_t_s=t, reach_m=pos, reach_v_mps=vel,
+                        reach_cov_m2=before.reach_cov_m2)
+    assert passive_speed_limit(lost, 0.1042, 1 / 240, GOAL) is None
+
+
+def _lone_bounce_window(n_frames):
+    # A ball leaving the ground just behind the line upwards into the goal (a bounce off the
+    # bar's rebound), seen by the oblique camera alone, every blob 0.85 of the ball's size;
+    # the tracker's points where the rays meet the ground: a lone camera's prediction from
+    # the bounce's first frames is a roll along them (benchmarks/README.md, bar-511).
+    from types import SimpleNamespace
+
+    from vision import Blob
+    from vision._reconstruct import Point3
+    from vision._track import Observation
+
+    cams = _cams()
+    cam = cams[1]
+    y0 = np.array([-1.2, 0.15, 0.11, -2.5, 1.5, 8.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=0.5)
+    times = np.arange(1, n_frames + 1) / FPS
+    rng = np.random.default_rng(11)
+    window = []
+    for i, t in enumerate(times):
+        p = path.position_at(np.array([t]))
+        u, v = project(cam, p)[0] + rng.normal(0.0, 0.3, 2)
+        radius = 0.85 * cam.focal_px * 0.11 / float(p[0] @ cam.R[2] + cam.tvec[2])
+        blob = Blob(u, v, radius * (1 + rng.normal(0.0, 0.03)), 0.0, 0.0, 380.0, 1.0, 90.0,
+                    False, False, 0.3)
+        ray = p[0] - cam.centre_m
+        on_ground = cam.centre_m + (0.11 - cam.centre_m[2]) / ray[2] * ray
+        window.append(Observation(t, i, {1: blob}, {1: t},
+                                  Point3(t, on_ground, np.eye(3) * 0.05**2, (1,))))
+    deepest = float(np.max(GOAL.box_depth_m(path.position_at(np.linspace(0.0, times[-1],
+                                                                          400)))))
+    # The bounce, placed by both cameras before it (a few millimetres).
+    knot = (0.0, y0[:3] + 0.003, np.eye(3) * 0.005**2)
+    return SimpleNamespace(id=1, segment_points=lambda k: window), knot, y0, deepest, cams
+
+
+def test_a_lone_cameras_flight_from_a_contact_two_cameras_placed_is_pinned_by_it():
+    # 0.3 s of the flight after the bounce. A path scaled about the camera by the ball's
+    # size's spread (15 %) projects to the same images, so the contact's position from the
+    # camera's own earlier fit leaves the margin to that scale: +-1.4 m, uncertain. Placed by
+    # two cameras, the contact is a point of the path this camera's scale cannot move: the
+    # scale is known to its few millimetres over its 15 m, and the goal is certain.
+    track, knot, _, deepest, cams = _lone_bounce_window(36)
+    fitter = SegmentFitter(cams, GOAL, "football")
+    own = fitter.fit(track, 0, closed=False, after_flight=True, knot=knot)
+    assert own.margin_m - 3 * own.margin_sigma_m < 0.0
+    pinned = fitter.fit(track, 0, closed=False, after_flight=True, knot=knot, pins=(True, False))
+    assert not pinned.rolling and pinned.lone
+    assert pinned.margin_m - 3 * pinned.margin_sigma_m > 0.0
+    assert abs(pinned.margin_m - deepest) < 3 * pinned.margin_sigma_m
+    assert pinned.margin_sigma_m < 0.1
+
+
+def test_a_lone_roll_faster_than_the_ball_left_the_ground_is_not_the_balls():
+    # Six frames after the bounce: the rays' meetings with the ground run away from the
+    # camera as the ball rises, a roll along them explains the images (its extra unknowns
+    # spared, the model kept), and the flight's velocity along the rays is not yet known.
+    # The roll is far faster than the 8.5 m/s the ball left the ground at: no bounce adds
+    # speed. Without that bound the roll's margin (+0.7 m) is held only by the flight's
+    # doubt; with it the flight is the ball's, its margin within its error of the truth.
+    track, knot, y0, deepest, cams = _lone_bounce_window(6)
+    fitter = SegmentFitter(cams, GOAL, "football")
+    unbound = fitter.fit(track, 0, closed=False, after_flight=True, knot=knot,
+                         pins=(True, False))
+    assert unbound.rolling and unbound.margin_m > deepest + 0.3
+    assert unbound.margin_m - 3 * unbound.margin_sigma_m < 0.0
+    bound = fitter.fit(track, 0, closed=False, after_flight=True, knot=knot, pins=(True, False),
+                       speed_limit_mps=float(np.linalg.norm(y0[3:6])) + 1.0)
+    assert not bound.rolling
+    assert abs(bound.margin_m - deepest) < 3 * bound.margin_sigma_m
+
+
 def test_goal_on_a_segment_begun_inside_reports_the_crossing_of_the_one_before():
     from vision._decision import Verdict, decision_from_fit
 
