@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from vision import Blob, GoalFrame, Point3, Tracker, camera_rig, project
+from vision._reconstruct import triangulate_blobs
 from vision._track import REST_MIN, Observation, best_split, ends_at_rest, rest_start
 
 FPS = 240.0
@@ -266,3 +267,59 @@ def test_a_lone_cameras_track_is_not_moved_by_a_pair_with_another_object(rig):
                          for t, p in zip(later, _flight(later), strict=True))
         tracker._corrects_lone(track, first)
         assert tracker._corrects_lone(track, second), name
+
+
+def _bounce(t_s, t_bounce=20 / FPS):
+    """A ball coming down behind the line at 15 m/s and bouncing there (restitution 0.6,
+    three fifths of its speed along the ground kept: a hollow sphere that rolls off the
+    ground), gravity only; centres at the times, m."""
+    t = np.asarray(t_s)[:, None] - t_bounce
+    g = 0.5 * np.array([0.0, 0.0, -9.81]) * t * t
+    p_b = np.array([-1.5, 0.2, RADIUS_M])
+    v_in, v_out = np.array([-6.0, 2.0, -15.0]), np.array([-3.6, 1.2, 9.0])
+    return p_b + np.where(t < 0.0, v_in, v_out) * t + g
+
+
+def test_a_lone_camera_after_a_bounce_two_cameras_saw_follows_the_flight_not_its_rays(rig):
+    # Both cameras see the ball come down; from the bounce on, camera 1 alone. Its points'
+    # depths are the prediction's: the earlier motion runs into the ground, and its first
+    # points after the bounce lie where their rays meet the ground, so a fit of those
+    # points is a roll along the rays, faster and faster as the ball rises (the line rig's
+    # bar-511, benchmarks/README.md). The contact, placed by the pairs before it, and the
+    # rays since give the flight.
+    from vision._track import Track, ray_only
+
+    goal, cameras = rig
+    rng = np.random.default_rng(8)
+    tracker = Tracker(cameras, goal, [None, None])
+    track = Track(1)
+    times = np.arange(32) / FPS
+    c1 = cameras[1].centre_m
+    for i, (t, p) in enumerate(zip(times, _bounce(times), strict=True)):
+        if i < 20:
+            blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+            point = triangulate_blobs(cameras, blobs, t)
+        else:
+            blobs = {1: _blob(cameras[1], p, rng)}
+            d = p - c1
+            point = Point3(t, c1 + (RADIUS_M - c1[2]) / d[2] * d, 0.01**2 * np.eye(3), (1,))
+        obs = Observation(t, i, blobs, dict.fromkeys(blobs, t), point)
+        if len(blobs) == 1:
+            obs.ray = ray_only(cameras[1], obs)
+        track.append(obs, new_segment=i == 20)
+        if i == 20:
+            track.segments[-1].contact = tracker._contact(track)
+    point, (mean, sigma), on_ground = track.segments[-1].contact
+    assert not on_ground  # it came down at 15 m/s: it bounces
+    assert np.linalg.norm(point.position_m - _bounce(np.array([point.t_s]))[0]) < 0.02
+    assert np.all(np.abs(mean - np.array([-3.6, 1.2, 9.0])) < 2.0 * sigma)
+    t_next = 34 / FPS
+    truth = _bounce(np.array([t_next]))[0]
+    predicted = track.kinematics(RADIUS_M).predict(t_next)[0]
+    assert np.linalg.norm(predicted - truth) < 0.05
+    # Without the contact: the roll along the rays' meetings with the ground.
+    track.segments[-1].contact = None
+    track._kin_key = None
+    rolled = track.kinematics(RADIUS_M)
+    assert rolled.on_ground
+    assert np.linalg.norm(rolled.predict(t_next)[0] - truth) > 0.3

@@ -43,6 +43,7 @@ from ._motion import REST_SPEED_MPS
 from ._reconstruct import Point3, point_from_size
 from ._track import (
     MAX_SPEED_MPS,
+    MAX_SPIN_RADPS,
     Track,
     at_rest,
     ends_at_rest,
@@ -76,11 +77,9 @@ LONE_FLIGHT_CHI2_EXCESS = 9.0
 # The share of a window's observations seen by two or more cameras for a roll's apparent
 # height to be solved for: all but a frame or two in ten.
 TOGETHER_SHARE = 0.9
-# The fastest a kicked ball spins, rad/s: about 10 rev/s on curled kicks (Asai et al. 2007,
-# as for vision._fit.SPIN_PRIOR_RADPS). At a contact with the ground, a post or the bar the
-# ball gains no energy: the most its speed can grow by is its spin's energy, all of it turned
+# At a contact with the ground, a post or the bar the ball gains no energy: the most its
+# speed can grow by is its spin's energy (spinning at most MAX_SPIN_RADPS), all of it turned
 # into speed (a hollow sphere's, I = 2/3 m r^2).
-MAX_SPIN_RADPS = 2.0 * math.pi * 10.0
 # How many standard errors of a fit's speed at a contact it may exceed that bound by.
 SPEED_LIMIT_SIGMAS = 3.0
 

@@ -67,6 +67,34 @@ LONE_CORRECTION_RAYS = 48
 # The smallest part of the ball (its blob's radius over the expected one) that is taken for
 # it where a disc of the expected radius runs through the part's visible edge.
 EDGE_FIT_MIN_RATIO = 0.2
+# The fastest a kicked ball spins, rad/s: about 10 rev/s on curled kicks (Asai et al. 2007).
+MAX_SPIN_RADPS = 2.0 * math.pi * 10.0
+# A ball's bounce off the ground. Its speed along the ground: with no spin, a hollow sphere
+# (I = 2/3 m r^2) that grips the ground leaves rolling at 3/5 of it, one that slides
+# throughout keeps more of it, at most all (Cross, "Grip-slip behavior of a bouncing ball",
+# Am. J. Phys. 70, 2002): 0.6-1.0, the middle and half the range as 1 sigma; spin adds or
+# takes up to 2/5 of its rim's speed (at SPIN_PRIOR_RADPS, 1 sigma). Its vertical speed
+# reversed times the restitution: a ball dropped from 2 m rebounds 0.6-0.85 m off football
+# turf (FIFA Quality Programme, vertical ball rebound), 0.55-0.65, held as 0.6 +- 0.1.
+BOUNCE_ALONG = (0.8, 0.2)
+BOUNCE_SPIN_RADPS = 30.0
+BOUNCE_RESTITUTION = (0.6, 0.1)
+# A ball landing slower than this rolls on (its bounce under three times
+# GROUND_VZ_SIGMA_MPS: too little to see), m/s.
+ROLL_ON_VZ_MPS = 1.2
+
+
+def bounce_prior(v_in_mps: np.ndarray, radius_m: float = 0.11):
+    """The velocity a ball leaves the ground with after landing at ``v_in_mps``: ``(mean,
+    sigma)`` per axis, m/s (see BOUNCE_*)."""
+    v = np.asarray(v_in_mps, float)
+    along, along_sigma = BOUNCE_ALONG
+    e, e_sigma = BOUNCE_RESTITUTION
+    spin = 0.4 * BOUNCE_SPIN_RADPS * radius_m
+    h = np.hypot(v[0], v[1])
+    mean = np.array([along * v[0], along * v[1], e * abs(v[2])])
+    sigma_h = math.hypot(along_sigma * h, spin)
+    return mean, np.array([sigma_h, sigma_h, math.hypot(e_sigma * abs(v[2]), 0.2)])
 
 
 @dataclass
@@ -88,6 +116,9 @@ class Observation:
     frame_times: dict[int, float]
     point: Point3
     segment: int = 0
+    # One camera's observation as what it measured: its ray (see :func:`ray_only`), set
+    # where the tracker placed the point from its prediction (None: not computed).
+    ray: Point3 | None = None
 
 
 @dataclass
@@ -100,6 +131,9 @@ class Segment:
     closed: bool = False
     # The (first, last) it had when :meth:`Tracker.refine` last found no contact in it.
     refined: tuple[int, int] | None = None
+    # The contact that began it, placed by the segment before where two cameras saw the
+    # ball there (see :meth:`Tracker._contact`): ``(point, velocity_prior, on_ground)``.
+    contact: tuple | None = None
 
     def __len__(self) -> int:
         return self.last - self.first + 1
@@ -130,15 +164,27 @@ class Kinematics:
         p = self.position_m + tau * self.velocity_mps + 0.5 * tau * tau * self.acceleration_mps2
         return p, a @ self.covariance @ a.T
 
+    def at(self, t_s: float) -> Kinematics:
+        """The same motion with its state at another time."""
+        tau = t_s - self.t_s
+        f = np.eye(9)
+        f[_ROWS3, _ROWS3 + 3] = tau
+        f[_ROWS3, _ROWS3 + 6] = 0.5 * tau * tau
+        f[_ROWS3 + 3, _ROWS3 + 6] = tau
+        theta = f @ np.concatenate([self.position_m, self.velocity_mps, self.acceleration_mps2])
+        return Kinematics(t_s, theta[:3], theta[3:6], theta[6:], f @ self.covariance @ f.T,
+                          self.on_ground)
+
 
 def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = None,
-                  on_ground: bool | None = None,
-                  speed_sigma_mps: float | None = None) -> Kinematics:
+                  on_ground: bool | None = None, speed_sigma_mps: float | None = None,
+                  velocity_prior=None) -> Kinematics:
     """Fit ``p0 + v tau + a tau^2 / 2`` to points (GLS with their covariances), with the
     acceleration's prior: gravity in the air, none for a ball on the ground (``on_ground``;
-    None: as :func:`on_the_ground` finds the points), and where given a velocity's prior of
-    zero mean and ``speed_sigma_mps`` standard deviation per axis (the most a ball can move
-    at, where its points leave the velocity along some direction free)."""
+    None: as :func:`on_the_ground` finds the points), and where given a prior of the
+    velocity at ``t_ref``: zero mean and ``speed_sigma_mps`` standard deviation per axis
+    (the most a ball can move at, where its points leave the velocity along some direction
+    free), or ``velocity_prior``, ``(mean_mps, sigma_mps)`` per axis."""
     t_ref = points[-1].t_s if t_ref is None else t_ref
     pos = np.array([p.position_m for p in points])
     cov = np.array([p.covariance for p in points])
@@ -170,6 +216,10 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
         info[3:6, 3:6] += np.eye(3) / MAX_SPEED_MPS**2
     if speed_sigma_mps is not None:
         info[3:6, 3:6] += np.eye(3) / speed_sigma_mps**2
+    if velocity_prior is not None:
+        mean, sigma = (np.asarray(x, float) for x in velocity_prior)
+        info[3:6, 3:6] += np.diag(1.0 / sigma**2)
+        rhs[3:6] += mean / sigma**2
     covariance = inv(info + 1e-12 * np.eye(9))
     theta = covariance @ rhs
     return Kinematics(t_ref, theta[:3], theta[3:6], theta[6:], covariance, on_ground)
@@ -367,8 +417,19 @@ class Track:
         """The current segment's local kinematic fit (cached until the track changes)."""
         key = (len(self.observations), len(self.segments), self.segments[-1].first, limit)
         if self._kin_key != key:
-            self._kin = kinematic_fit([o.point for o in self.segment_points(limit=limit)],
-                                      radius_m)
+            obs = self.segment_points(limit=limit)
+            contact = self.segments[-1].contact
+            if (contact is not None and all(o.ray is not None for o in obs)
+                    and all(len(o.blobs) == 1 for o in self.segment_points())):
+                # One camera alone since a contact two cameras placed: its points' depths are
+                # the prediction's, so its rays are the measurements, and the contact pins
+                # where they start (see Tracker._contact).
+                point, prior, on_ground = contact
+                self._kin = kinematic_fit([point] + [o.ray for o in obs], radius_m,
+                                          t_ref=point.t_s, on_ground=on_ground,
+                                          velocity_prior=prior).at(obs[-1].t_s)
+            else:
+                self._kin = kinematic_fit([o.point for o in obs], radius_m)
             self._kin_key = key
         return self._kin
 
@@ -627,6 +688,9 @@ class Tracker:
         s = cov_pred + point.covariance + (0.003**2) * np.eye(3)
         chi2 = float(innovation @ solve(s, innovation))
         obs = Observation(t, frame_no, blobs, times, point)
+        if len(blobs) == 1:
+            (k_lone,) = blobs
+            obs.ray = ray_only(self.cameras[k_lone], obs)
         dt = t - track.last.t_s
         # A jump no ball can make (beyond the fastest kick) is a wrong blob, or a lone
         # camera's depth gone wrong (see _corrects_lone).
@@ -667,7 +731,47 @@ class Tracker:
         track.append(first, new_segment=True)
         track.append(obs)
         self._move_back(track)
+        track.segments[-1].contact = self._contact(track)
         result.closed_segment = before
+
+    def _contact(self, track: Track) -> tuple | None:
+        """The contact that began the track's latest segment, from the segment before where
+        two cameras saw the ball in its latest points: ``(point, velocity_prior,
+        on_ground)`` for :meth:`Track.kinematics` (``velocity_prior`` as
+        :func:`kinematic_fit` takes it, of the velocity as the ball left the contact), else
+        None.
+
+        A contact moves the ball's velocity, never its position: the point is where the
+        earlier segment's motion meets the ground, between its last observation and a frame
+        after the later one's first (the ball's blob as it lands may leave the earlier motion
+        a frame early), or the gap's middle; its error the motion's there, loosened as a lone
+        camera's prior is (a contact may have changed the motion since). Off the ground the
+        ball bounces (see BOUNCE_*; it rolls on where it came down too slowly to bounce
+        visibly); off anything else (a post, the net, a keeper, a boot) it leaves as fast as
+        a kick may, in any direction, and rolls on where it rolled.
+        """
+        new, old = track.segments[-1], track.segments[-2]
+        before = track.observations[old.first: old.last + 1][-14:]
+        if len(before) < 3 or not any(len(o.blobs) >= 2 for o in before):
+            return None
+        r = self.goal.ball_radius_m
+        kin = kinematic_fit([o.point for o in before], r)
+        t_a = before[-1].t_s
+        t_b = track.observations[new.first].t_s
+        t_c, ground = 0.5 * (t_a + t_b), False
+        if not kin.on_ground:
+            ts = np.linspace(t_a, t_b + 1.0 / self.fps, 17)
+            z = np.array([kin.predict(t)[0][2] for t in ts])
+            if np.any(z <= r):
+                t_c, ground = min(float(ts[int(np.argmax(z <= r))]), t_b), True
+        p, cov = kin.predict(t_c)
+        p = p.copy()
+        p[2] = max(p[2], r)
+        point = Point3(t_c, p, cov + 0.05**2 * np.eye(3), ())
+        v = kin.velocity_mps + kin.acceleration_mps2 * (t_c - kin.t_s)
+        if ground:
+            return point, bounce_prior(v, r), abs(float(v[2])) < ROLL_ON_VZ_MPS
+        return point, (np.zeros(3), np.full(3, MAX_SPEED_MPS)), kin.on_ground
 
     def _same_colour(self, track: Track, k: int, blob: Blob) -> bool:
         # The ball keeps its colour (its chroma: its brightness changes with the light); a
