@@ -117,7 +117,8 @@ class Observation:
     point: Point3
     segment: int = 0
     # One camera's observation as what it measured: its ray (see :func:`ray_only`), set
-    # where the tracker placed the point from its prediction (None: not computed).
+    # where the tracker placed the point from its prediction in a segment after a contact
+    # two cameras placed (see Track.kinematics; None elsewhere).
     ray: Point3 | None = None
 
 
@@ -688,7 +689,7 @@ class Tracker:
         s = cov_pred + point.covariance + (0.003**2) * np.eye(3)
         chi2 = float(innovation @ solve(s, innovation))
         obs = Observation(t, frame_no, blobs, times, point)
-        if len(blobs) == 1:
+        if len(blobs) == 1 and track.segments[-1].contact is not None:
             (k_lone,) = blobs
             obs.ray = ray_only(self.cameras[k_lone], obs)
         dt = t - track.last.t_s
@@ -732,6 +733,11 @@ class Tracker:
         track.append(obs)
         self._move_back(track)
         track.segments[-1].contact = self._contact(track)
+        if track.segments[-1].contact is not None:
+            for o in track.segment_points():
+                if len(o.blobs) == 1 and o.ray is None:
+                    (k_lone,) = o.blobs
+                    o.ray = ray_only(self.cameras[k_lone], o)
         result.closed_segment = before
 
     def _contact(self, track: Track) -> tuple | None:
