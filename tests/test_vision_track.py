@@ -323,3 +323,77 @@ def test_a_lone_camera_after_a_bounce_two_cameras_saw_follows_the_flight_not_its
     rolled = track.kinematics(RADIUS_M)
     assert rolled.on_ground
     assert np.linalg.norm(rolled.predict(t_next)[0] - truth) > 0.3
+
+
+def _search_track(cameras, centres_m, times_s, rng, sigma_px):
+    """A candidate's track as the searches (60 a second) build it: both cameras' blobs of
+    the centres with white noise of ``sigma_px``, triangulated."""
+    from vision._reconstruct import triangulate_blobs
+    from vision._track import Track
+
+    track = Track(1)
+    for t, p in zip(times_s, centres_m, strict=True):
+        blobs = {}
+        for k, cam in enumerate(cameras):
+            u, v = project(cam, p[None])[0] + rng.normal(0.0, sigma_px, 2)
+            blobs[k] = Blob(u, v, 11.0, 0.0, 0.0, 380.0, 1.0, 90.0, False, False, sigma_px)
+        track.append(Observation(t, 0, blobs, dict.fromkeys(blobs, t),
+                                 triangulate_blobs(cameras, blobs, t)))
+    return track
+
+
+def _confirmed_after(tracker, track):
+    # How many of the track's searches it took to be taken for the ball (None: never).
+    from vision._track import Track
+
+    grown = Track(track.id)
+    for obs in track.observations:
+        grown.append(obs)
+        if tracker._is_ball(grown):
+            return len(grown.observations)
+    return None
+
+
+def test_an_object_carried_behind_the_line_is_not_a_ball_in_flight(rig):
+    # A ball-sized sphere carried across the goal at 3 m/s, 1.2 m up, 0.4 s (24 searches),
+    # its heights to 8 mm (1 px): level, slower than a kick and off the ground, it could only
+    # pass as a ball by gravity's test, whose error over the first tenth of a second (2-3
+    # m/s^2) let a level path through in 28 % of such tracks. A ball dropping at the same
+    # speed and noise is still taken for one within as many searches as before (median 10).
+    goal, cameras = rig
+    tracker = Tracker(cameras, goal, [None, None])
+    times = np.arange(24) / 60.0
+    carried = np.array([-3.0, 0.5, 1.2]) + np.array([3.0, 0.0, 0.0]) * times[:, None]
+    dropping = (np.array([0.5, -1.5, 1.5]) + np.array([0.5, 3.0, 3.0]) * times[:, None]
+                + 0.5 * np.array([0.0, 0.0, -9.81]) * times[:, None] ** 2)
+    taken = [_confirmed_after(tracker, _search_track(cameras, carried, times,
+                                                     np.random.default_rng(s), 1.0))
+             for s in range(40)]
+    assert taken == [None] * 40
+    balls = [_confirmed_after(tracker, _search_track(cameras, dropping, times,
+                                                     np.random.default_rng(s), 1.0))
+             for s in range(40)]
+    assert None not in balls and np.median(balls) <= 10
+
+
+def test_a_jump_beyond_a_candidates_reach_starts_its_motion_afresh():
+    # A candidate's track seen twice 1/15 s apart at 19 m/s; the next search 0.117 s later:
+    # no contact adds speed, so the ball is within 19 m/s (and its error, and gravity's
+    # gain) of its last point, never at a round object 4.4 m away (38 m/s), which the
+    # fastest kick's reach (45 m/s) would have let in.
+    from vision._track import MAX_SPEED_MPS, _beyond_reach, _reach_speed_mps, kinematic_fit
+
+    cov = np.diag([0.006, 0.006, 0.006]) ** 2
+    points = [Point3(0.0125, np.array([-2.50, -5.00, 1.27]), cov, (0, 1)),
+              Point3(0.0792, np.array([-2.79, -3.76, 1.27]), cov, (0, 1))]
+    kin = kinematic_fit(points, RADIUS_M)
+    t = 0.1958
+    dt = t - points[-1].t_s
+    ball_later = Point3(t, kin.predict(t)[0], cov, (0, 1))
+    decoy = Point3(t, np.array([-2.67, 0.65, 1.22]), cov, (0, 1))
+    assert not _beyond_reach(kin, points[-1], ball_later, dt)
+    assert _beyond_reach(kin, points[-1], decoy, dt)
+    jump = np.linalg.norm(decoy.position_m - points[-1].position_m)
+    assert jump < MAX_SPEED_MPS * dt + 0.25
+    # One point says nothing of the speed: the fastest kick's reach.
+    assert _reach_speed_mps(kinematic_fit(points[:1], RADIUS_M), dt) == MAX_SPEED_MPS

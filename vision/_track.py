@@ -95,6 +95,9 @@ def bounce_prior(v_in_mps: np.ndarray, radius_m: float = 0.11):
     mean = np.array([along * v[0], along * v[1], e * abs(v[2])])
     sigma_h = math.hypot(along_sigma * h, spin)
     return mean, np.array([sigma_h, sigma_h, math.hypot(e_sigma * abs(v[2]), 0.2)])
+# A candidate off the ground is a ball in flight when its vertical acceleration is gravity's
+# within this many standard errors and none (a carried object's) is this many away.
+FALL_SIGMAS = 3.0
 
 
 @dataclass
@@ -400,6 +403,9 @@ class Track:
     # Re-acquired pairs that contradicted a track followed by one camera alone (see
     # :meth:`Tracker._corrects_lone`), the latest within LONE_CORRECTION_S.
     corrections: list[Observation] = field(default_factory=list)
+    # The first observation of the motion a candidate is judged on (:meth:`Tracker._is_ball`):
+    # after the last jump its motion before could not have made (:func:`_beyond_reach`).
+    since: int = 0
     _kin: Kinematics | None = field(default=None, repr=False)
     _kin_key: tuple | None = field(default=None, repr=False)
 
@@ -1065,6 +1071,10 @@ class Tracker:
             if best is not None:
                 used.add(best)
                 point, blobs, times = candidates[best]
+                if _beyond_reach(kin, track.last.point, point, dt):
+                    # Another object (or the ball after a wrong pairing): the candidate is
+                    # judged on its motion from here on.
+                    track.since = len(track.observations)
                 track.append(Observation(t, frame_no, blobs, times, point))
                 track.misses = 0
         for i, (point, blobs, times) in enumerate(candidates):
@@ -1202,8 +1212,9 @@ class Tracker:
         return out, point
 
     def _is_ball(self, track: Track) -> bool:
-        """Whether a candidate moves like a kicked ball (see the module docstring)."""
-        obs = track.observations
+        """Whether a candidate moves like a kicked ball (see the module docstring): its motion
+        since the last jump no ball could have made (``Track.since``)."""
+        obs = track.observations[track.since:]
         n_min = max(5, int(round(0.03 / self.search_period_s)))
         if len(obs) < n_min:
             return False
@@ -1218,7 +1229,7 @@ class Tracker:
             return False
         if speed - 2.0 * speed_sigma > FAST_SPEED_MPS:
             return True
-        span = track.span_s
+        span = obs[-1].t_s - obs[0].t_s
         r = self.goal.ball_radius_m
         if kin.on_ground:
             return span >= 0.1 and speed > 0.3
@@ -1228,7 +1239,33 @@ class Tracker:
         if len(flying) < 5 or flying[-1].t_s - flying[0].t_s < 0.1:
             return False
         az, sigma_az = kinematic_fit_free(flying)
-        return abs(az + GRAVITY_MPS2) < max(3.5, 3.0 * sigma_az) and sigma_az < 3.0
+        # Gravity's, and told from none as surely (FALL_SIGMAS): a carried object (a head, a
+        # ball in a hand, a sphere carried across the goal) does not fall, and points to 6 mm
+        # over a tenth of a second leave az's error at 2-3 m/s^2, where a level path
+        # passes the first test alone (benchmarks/README.md, "A carried object").
+        return (abs(az + GRAVITY_MPS2) < max(3.5, FALL_SIGMAS * sigma_az) and sigma_az < 3.0
+                and az + FALL_SIGMAS * sigma_az < 0.0)
+
+
+def _reach_speed_mps(kin: Kinematics, dt_s: float) -> float:
+    """The fastest a candidate can have moved since its last point, m/s: no contact (a
+    bounce, a post, the net) adds speed to a ball and gravity adds at most ``g dt``, so its
+    speed is at most its fitted speed, plus 3 standard errors of it, plus that (at most the
+    fastest kick)."""
+    speed = float(np.linalg.norm(kin.velocity_mps))
+    sigma = math.sqrt(max(float(np.trace(kin.covariance[3:6, 3:6])), 0.0))
+    return min(MAX_SPEED_MPS, speed + 3.0 * sigma + GRAVITY_MPS2 * dt_s)
+
+
+def _beyond_reach(kin: Kinematics, last: Point3, point: Point3, dt_s: float) -> bool:
+    """Whether a candidate's new point lies beyond where its motion so far could have
+    taken it since its last point (:func:`_reach_speed_mps`, plus a ball's diameter and 3
+    standard errors of each point): another object that a search paired in its place (a
+    sphere carried behind the line after the ball's first points), or the ball after a
+    kick. Either way, the motion before says nothing of the one after."""
+    jump = float(np.linalg.norm(point.position_m - last.position_m))
+    return jump > (_reach_speed_mps(kin, dt_s) * dt_s + 0.25
+                   + 3.0 * (last.sigma_m + point.sigma_m))
 
 
 def kinematic_fit_free(points: list[Point3]) -> tuple[float, float]:
