@@ -82,14 +82,21 @@ def size_suffix(image_size) -> str:
     return "" if (w, h) == (1280, 720) else (f"-{h}p" if w * 9 == h * 16 else f"-{w}x{h}")
 
 
-def plan(quick: bool, size=None):
+def plan(quick: bool, size=None, preset=None):
     """The clips: (group, family, seed, kwargs, decoys).
 
     ``quick`` picks a subset of the full plan, the same clips with the same seeds (a clip kept
     with ``--keep`` by one is the same clip for the other). ``size`` (w, h): every group's
     1280x720 cameras at this size instead, the groups named with its suffix
-    (`size_suffix`), group 2cam-240-1080p left out.
+    (`size_suffix`), group 2cam-240-1080p left out. ``preset`` ("futsal"): every group's
+    football kicks on that goal with its ball instead (the same families, seeds and looks; the
+    groups named with the preset, e.g. 2cam-240-futsal), groups 2cam-240-1080p and seed-30fps
+    left out.
     """
+    if preset is not None and preset != "football":
+        return [(f"{group}-{preset}", fam, seed, dict(kw, preset=preset), decoys)
+                for group, fam, seed, kw, decoys in plan(quick, size)
+                if "preset" not in kw and not group.endswith(size_suffix(HD_SIZE))]
     if size is not None and tuple(size) != (1280, 720):
         out = []
         for group, fam, seed, kw, decoys in plan(quick):
@@ -454,6 +461,10 @@ def main() -> int:
     ap.add_argument("--size", type=_size, default=None, metavar="WxH",
                     help="render the plan's 1280x720 cameras at this image size instead (e.g. "
                          "1920x1080; the groups named with a suffix, e.g. 2cam-240-1080p)")
+    ap.add_argument("--preset", choices=("football", "futsal"), default="football",
+                    help="the goal and ball of the plan's kicks (default football; futsal: "
+                         "the same families and seeds on a 3 x 2 m goal with a size-4 ball, "
+                         "the groups named e.g. 2cam-240-futsal)")
     ap.add_argument("--clip", type=Path, action="append", default=[],
                     help="judge and score this rendered clip (a directory with calib.json, "
                          "the videos and truth.json) instead of the plan; repeatable")
@@ -480,7 +491,7 @@ def main() -> int:
     print(f"clips in {root}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores",
           flush=True)
     rates = None if args.mixed is None else tuple(float(v) for v in args.mixed.split(","))
-    entries = plan(args.quick, args.size) if rates is None else mixed_plan(rates)
+    entries = plan(args.quick, args.size, args.preset) if rates is None else mixed_plan(rates)
     for group, family, seed, kwargs, decoys in entries:
         if args.only and group != args.only:
             continue
