@@ -47,7 +47,7 @@ from ._decision import (
 from ._detect import BallDetector
 from ._frame_check import FRAME_EDGE_RATIO_RIG, frame_edge_ratio, frame_mismatch
 from ._goal import GoalFrame
-from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit
+from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit, on_the_ground
 from ._video import Frame, instant_rate
 
 # A segment is worth a physics fit when its raw points come this close to the goal box, m.
@@ -57,6 +57,10 @@ RELEVANT_M = 2.5
 # Where along its ray a lone camera's point could be at all (a blob merged with something,
 # or cut by it, has a size far from the ball's): what "never near the goal" is judged on.
 LONE_RAY_SCALES = tuple(np.linspace(0.3, 3.0, 28))
+# How much of a segment's end, s, tells whether the ball was rolling when it ended: at 240
+# frames/s 24 instants, over which a ball arriving from the air at 1 m/s or more falls 10 cm
+# (on_the_ground's tolerance is 3 sigma or 3 cm).
+ENDED_ROLLING_S = 0.1
 
 
 @dataclass
@@ -371,8 +375,11 @@ class Judge:
         # Whether the ball may have been in the air just before (unless the segment before
         # it was a roll that explains its images, or there was none).
         before = self.states[track.id].fits.get(segment - 1)
-        rolled = (before is not None and before.rolling
-                  and before.rms_px <= LONE_GROUND_RMS_PX)
+        if before is not None:
+            rolled = before.rolling and before.rms_px <= LONE_GROUND_RMS_PX
+        else:
+            # Not fitted yet (a roll far from the goal is not): its points say.
+            rolled = segment > 0 and self._ended_rolling(track, segment - 1)
         knot = self._knot(track, segment, before)
         # A contact placed by two cameras or more pins a lone camera's path after it; off
         # the ground, a post or the bar the ball leaves it no faster than it came.
@@ -390,6 +397,19 @@ class Judge:
             self.states[track.id].fits[segment] = fit
         self.states[track.id].last_fit_instant = self.instants
         return fit
+
+    def _ended_rolling(self, track: Track, segment: int) -> bool:
+        # Only the points two cameras or more placed: a lone camera's depth, and so its
+        # height, is its prediction's.
+        obs = track.segment_points(segment)
+        if not obs:
+            return False
+        end = [o for o in obs if o.t_s >= obs[-1].t_s - ENDED_ROLLING_S and len(o.blobs) >= 2]
+        if len(end) < 5 or end[-1].t_s - end[0].t_s < 0.5 * ENDED_ROLLING_S:
+            return False
+        pos = np.array([o.point.position_m for o in end])
+        cov = np.array([o.point.covariance for o in end])
+        return on_the_ground(pos, cov, self.goal.ball_radius_m)
 
     def _knot(self, track: Track, segment: int, before: SegmentFit | None):
         # Where the contact that began this segment happened, by the previous segment's fit
