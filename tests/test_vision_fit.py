@@ -1158,3 +1158,48 @@ def test_rejected_steps_reuse_the_derivatives_and_the_fit_is_the_plain_one():
     for name in ("theta", "covariance", "chi2", "grid_state", "residuals", "bias_covariance"):
         np.testing.assert_allclose(getattr(judged, name), getattr(plain, name), rtol=1e-9,
                                    atol=1e-12, err_msg=name)
+
+
+def test_a_lone_cameras_rest_after_a_roll_not_yet_fitted_is_placed_on_the_ground():
+    # A ball rolls towards the line, seen by both cameras, and is stopped 10 cm short by the
+    # keeper, whose body then hides it from camera 0. The roll was far from the goal, so it
+    # has no fit yet when the rest (camera 1 alone) is fitted: its own points say it ended on
+    # the ground, so the ball at rest lies where camera 1's ray meets the ground, not
+    # anywhere up that ray as a ball just down from a flight (into the net) might.
+    from vision import Blob
+    from vision._calibration import Calibration, GoalSpec
+    from vision._judge import Judge, _TrackState
+    from vision._reconstruct import Point3
+    from vision._track import Observation, Segment, Track
+
+    R = GOAL.ball_radius_m
+    cams = _cams()
+    judge = Judge(Calibration(cams, GoalSpec("football", 7.32, 2.44, 0.12), R))
+    rest = np.array([0.4, R - 0.1, R])  # the whole ball 10 cm short of the line's rear edge
+    rng = np.random.default_rng(5)
+    track = Track(1)
+    n_roll, n_rest = 40, 40
+    for i in range(n_roll + n_rest):
+        t = i / FPS
+        p = rest + np.array([0.0, min(t - n_roll / FPS, 0.0) * 2.0, 0.0])
+        seen = (0, 1) if i < n_roll else (1,)
+        blobs = {}
+        for k in seen:
+            cam = cams[k]
+            # (A still ball's blob is steady to a few hundredths of a pixel.)
+            u, v = project(cam, p[None])[0] + rng.normal(0.0, 0.3 if i < n_roll else 0.03, 2)
+            r = cam.focal_px * R / float(p @ cam.R[2] + cam.tvec[2])
+            blobs[k] = Blob(u, v, r, 0.0, 0.0, np.pi * r * r, 1.0, 90.0, False, False, 0.5)
+        # Two cameras' points triangulated (a few mm); camera 1's alone at its prediction.
+        point = Point3(t, p + rng.normal(0.0, 0.003, 3), np.eye(3) * 0.003**2, seen)
+        track.observations.append(Observation(t, i, blobs, {k: t for k in seen}, point,
+                                              0 if i < n_roll else 1))
+    track.segments = [Segment(0, 0, n_roll - 1, closed=True),
+                      Segment(1, n_roll, n_roll + n_rest - 1)]
+    judge.states[1] = _TrackState(seen_outside=True)
+    fit = judge._fit(track, 1, closed=False)
+    assert fit.rolling and fit.at_rest
+    # Up camera 1's ray by the size's 15 % the ball would be a metre off: on the ground, the
+    # margin is one ray's meeting with it, within a few centimetres.
+    assert fit.margin_sigma_m < 0.03
+    assert abs(fit.margin_m + 0.1) < 3 * fit.margin_sigma_m
