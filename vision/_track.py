@@ -95,6 +95,8 @@ def bounce_prior(v_in_mps: np.ndarray, radius_m: float = 0.11):
     mean = np.array([along * v[0], along * v[1], e * abs(v[2])])
     sigma_h = math.hypot(along_sigma * h, spin)
     return mean, np.array([sigma_h, sigma_h, math.hypot(e_sigma * abs(v[2]), 0.2)])
+
+
 # A candidate off the ground is a ball in flight when its vertical acceleration is gravity's
 # within this many standard errors and none (a carried object's) is this many away.
 FALL_SIGMAS = 3.0
