@@ -1203,3 +1203,47 @@ def test_a_lone_cameras_rest_after_a_roll_not_yet_fitted_is_placed_on_the_ground
     # margin is one ray's meeting with it, within a few centimetres.
     assert fit.margin_sigma_m < 0.03
     assert abs(fit.margin_m + 0.1) < 3 * fit.margin_sigma_m
+
+
+def test_a_segment_followed_far_past_the_goal_is_judged_on_the_window_nearest_it(monkeypatch):
+    # A lob over the bar, followed on behind the goal by a camera behind the net: the
+    # segment's fit is of its latest window, 1.7 m beyond the goal box, and holds. The window
+    # about the point nearest the box is fitted again and kept, since its path comes nearer
+    # (the no-goal's margin is how near the ball came, not where it was last seen); a refit
+    # that comes no nearer leaves the fit as it was.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._judge import Judge, _TrackState
+    from vision._reconstruct import Point3
+    from vision._track import Observation, Segment, Track
+
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    track = Track(1)
+    times = np.arange(0.0, 0.8, 1 / 240)
+    for i, t in enumerate(times):
+        # Level over the bar at 2.8 m, from 3 m in front of the line to 4.7 m behind it.
+        p = np.array([0.0, -3.0 + 9.6 * t, 2.8])
+        track.observations.append(Observation(t, i, {}, {}, Point3(t, p, np.eye(3) * 1e-6, ())))
+    track.segments = [Segment(0, 0, len(times) - 1)]
+    depth = GOAL.box_depth_m(np.array([o.point.position_m for o in track.observations]))
+    t_near = times[int(np.argmax(depth))]
+    latest = _segment_fit(observed_s=(0.5, times[-1]), margin_m=-1.7)
+    calls = []
+    for near_margin, kept in ((-0.25, -0.25), (-1.9, -1.7)):
+        def fit(track, segment, closed, until_s=None, end_knot=None, margin=near_margin):
+            calls.append(until_s)
+            judge.states[1].fits[segment] = _segment_fit(
+                observed_s=(until_s - judge.fitter.window_s, until_s), margin_m=margin)
+            return judge.states[1].fits[segment]
+
+        monkeypatch.setattr(judge, "_fit", fit)
+        state = judge.states[1] = _TrackState(seen_outside=True)
+        state.fits[0] = latest
+        judge._refit_nearest(track, state)
+        assert state.fits[0].margin_m == kept
+    assert calls == [pytest.approx(t_near + 0.5 * judge.fitter.window_s)] * 2
+    # A fit whose window holds the nearest point is not fitted again.
+    calls.clear()
+    state.fits[0] = _segment_fit(observed_s=(t_near - 0.05, times[-1]), margin_m=-0.3)
+    judge._refit_nearest(track, state)
+    assert calls == [] and state.fits[0].margin_m == -0.3

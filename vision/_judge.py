@@ -655,15 +655,18 @@ class Judge:
             # (The successor's own fit is not redone: its start was pinned when it was fitted.)
 
     def _refit_nearest(self, track: Track, state: _TrackState) -> None:
-        # A segment's fit is of its latest window. One that holds nothing (a contact in its
-        # last frames, too few to split off: a wide shot's bounce far behind the goal) says
-        # nothing of where the ball passed the goal; where the segment came nearest the goal
-        # box more than half a window before its end, the window about that point is fitted
-        # instead, and kept where that fit holds.
+        # A segment's fit is of its latest window. Where the segment came nearest the goal
+        # box more than half a window before its end, and that window does not hold it (a
+        # lob over the bar followed far behind the goal by a camera behind the net), or the
+        # fit holds nothing (a contact in its last frames, too few to split off: a wide
+        # shot's bounce far behind the goal), the window about that point is fitted again.
+        # It is kept where that fit holds and, against a fit that held, comes nearer the
+        # goal: the margin is how near the whole path came.
         half = 0.5 * self.fitter.window_s
         for k in sorted(state.fits):
-            if math.isfinite(state.fits[k].margin_sigma_m) or k >= len(track.segments):
+            if k >= len(track.segments):
                 continue
+            old = state.fits[k]
             obs = track.segment_points(k)
             if len(obs) < 6:
                 continue
@@ -671,7 +674,12 @@ class Judge:
             t_near = obs[int(np.argmax(depth))].t_s
             if obs[-1].t_s - t_near <= half:
                 continue
+            held = math.isfinite(old.margin_sigma_m)
+            if held and old.observed_s[0] <= t_near + 1e-9:
+                continue
             self._refit_if_it_holds(track, state, k, closed=False, until_s=t_near + half)
+            if held and state.fits[k].margin_m < old.margin_m:
+                state.fits[k] = old
 
     def _refit_if_it_holds(self, track: Track, state: _TrackState, k: int, **kwargs) -> None:
         # Segment k fitted again (``kwargs``: :meth:`_fit`'s); its earlier fit is kept where
