@@ -397,3 +397,29 @@ def test_a_jump_beyond_a_candidates_reach_starts_its_motion_afresh():
     assert jump < MAX_SPEED_MPS * dt + 0.25
     # One point says nothing of the speed: the fastest kick's reach.
     assert _reach_speed_mps(kinematic_fit(points[:1], RADIUS_M), dt) == MAX_SPEED_MPS
+
+
+def test_sporadic_ray_misses_are_not_a_rig_out_of_sync(rig):
+    # A degraded video's wrong blob now and then (MPEG-4 keyframes: one instant in 16) over a
+    # long live stream is counted, never taken for cameras out of sync, however many it adds
+    # up to; the misses of a rig out of sync, instant after instant, are.
+    from vision._track import RAY_DISAGREE, RAY_WINDOW
+
+    goal, cameras = rig
+    tracker = Tracker(cameras, goal, [None, None])
+    for i in range(240 * 60):
+        tracker._rays_checked(i % 16 == 15)
+    assert tracker.ray_rejects == 240 * 60 // 16 and not tracker.rays_disagree
+    # Two wrong blobs in a row, and a third soon after, still not.
+    for missed in [True, True, False, False, True] + [False] * RAY_WINDOW:
+        tracker._rays_checked(missed)
+    assert not tracker.rays_disagree
+    for _ in range(RAY_DISAGREE - 1):
+        tracker._rays_checked(True)
+    assert not tracker.rays_disagree
+    tracker._rays_checked(True)
+    assert tracker.rays_disagree
+    # Once out of sync, the rig stays so (decisions since are not to be trusted).
+    for _ in range(2 * RAY_WINDOW):
+        tracker._rays_checked(False)
+    assert tracker.rays_disagree

@@ -47,7 +47,15 @@ from ._decision import (
 from ._detect import BallDetector
 from ._frame_check import FRAME_EDGE_RATIO_RIG, frame_edge_ratio, frame_mismatch
 from ._goal import GoalFrame
-from ._track import MAX_SPEED_MPS, Track, Tracker, kinematic_fit, on_the_ground
+from ._track import (
+    MAX_SPEED_MPS,
+    RAY_DISAGREE,
+    RAY_WINDOW,
+    Track,
+    Tracker,
+    kinematic_fit,
+    on_the_ground,
+)
 from ._video import Frame, instant_rate
 
 # A segment is worth a physics fit when its raw points come this close to the goal box, m.
@@ -146,10 +154,6 @@ class Judge:
         self.fitter = SegmentFitter(self.cameras, self.goal, calibration.goal.preset)
         # The instants' rate (the fastest camera's: `synchronised`), for counts of instants.
         self.fps = instant_rate(self.cameras)
-        # Instants at which two cameras see the ball come at most at the second-fastest
-        # camera's rate: what the count of instants whose rays miss is measured against.
-        rates = sorted((c.fps for c in self.cameras), reverse=True)
-        self._pair_fps = rates[1] if len(rates) > 1 else rates[0]
         # Each camera's background is its own: built from 5 of its frames 1/60 s apart,
         # blended every 1/30 s of its frames (at its own rate, as it has frames at only some
         # of the instants when it is slower than the fastest).
@@ -425,13 +429,9 @@ class Judge:
 
     @property
     def _cameras_disagree(self) -> bool:
-        # Instants at which every camera saw a ball-sized blob and no two of their rays met
-        # (a synchronised, calibrated rig has at most 5 a clip at 240 + 240 frames/s:
-        # benchmarks/README.md). Only instants at which two cameras have frames can count:
-        # the floor is for a rig that has them at every instant, scaled by the share that do.
-        floor = 6.0 * self._pair_fps / self.fps
-        return (self.tracker.ray_rejects >= max(floor, int(0.03 * self._pair_fps))
-                or self._frames_misplaced)
+        # Rays that missed each other at instant after instant (`Tracker.rays_disagree`), or
+        # no camera seeing the goal frame where its calibration puts it.
+        return self.tracker.rays_disagree or self._frames_misplaced
 
     @property
     def _frames_misplaced(self) -> bool:
@@ -837,11 +837,12 @@ class Judge:
                     "rig's")
         rejects = self.tracker.ray_rejects
         if self._cameras_disagree:
-            # (Sporadic misses are also what blobs that are not the ball give, in a video too
-            # poor to tell them apart.)
+            # (Misses that persist are also what blobs that are not the ball give, in a video
+            # too poor to tell them apart.)
             return (f"the cameras disagree about the ball's position: at {rejects} of "
                     f"{self.instants} instants every camera saw a ball whose rays miss the "
-                    f"others': the streams are out of sync (check t0 and fps), a camera's "
+                    f"others' ({RAY_DISAGREE} or more of {RAY_WINDOW} running): the streams are "
+                    f"out of sync (check t0 and fps), a camera's "
                     f"calibration is wrong, or a video is too poor to tell the ball from other "
                     f"things (heavy compression, low light)")
         gaps, expected = [], []

@@ -19,6 +19,7 @@ across a contact.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,14 @@ from ._video import Frame, instant_rate
 
 # The fastest kick (35 m/s) with room to spare, m/s.
 MAX_SPEED_MPS = 45.0
+# The cameras disagree (out of sync, or miscalibrated) when of the latest RAY_WINDOW instants
+# at which the followed ball's blobs in two cameras were paired, RAY_DISAGREE or more had rays
+# that missed each other. Out of sync or miscalibrated, a moving ball's rays miss at instant
+# after instant; a degraded video's wrong blob misses now and then (MPEG-4's keyframes, one
+# instant in 16: benchmarks/README.md). Six is what a 240 frames/s rig's clip never reached
+# in all when it was in sync.
+RAY_WINDOW = 24
+RAY_DISAGREE = 6
 # No player's head or carried object moves this fast; a kicked ball does.
 FAST_SPEED_MPS = 7.0
 # Prior standard deviation of the acceleration beyond gravity (drag and Magnus reach about
@@ -507,9 +516,12 @@ class Tracker:
         self.history: list[Track] = []
         self._next_id = 0
         self._instant = 0
-        # Instants at which cameras saw ball-sized blobs whose rays all missed each other:
-        # many of them, and no ball, means the cameras are out of sync or miscalibrated.
+        # Instants at which cameras saw ball-sized blobs whose rays all missed each other
+        # (a figure), and whether the rays of the paired instants ever missed persistently:
+        # the cameras are then out of sync or miscalibrated (`RAY_DISAGREE`).
         self.ray_rejects = 0
+        self.rays_disagree = False
+        self._ray_checks: deque[bool] = deque(maxlen=RAY_WINDOW)
         # Whether measurements near the goal are refined (the judge turns it off once it has
         # decided the play).
         self.precise = True
@@ -527,6 +539,14 @@ class Tracker:
         self._reacquire_pending: int | None = None
 
     # -------------------------------------------------------------------------- helpers
+
+    def _rays_checked(self, missed: bool) -> None:
+        # One instant's pairing of the followed ball's blobs in two cameras, each where the
+        # track predicts it: whether their rays missed.
+        self.ray_rejects += missed
+        self._ray_checks.append(missed)
+        if sum(self._ray_checks) >= RAY_DISAGREE:
+            self.rays_disagree = True
 
     def _new_track(self) -> Track:
         self._next_id += 1
@@ -677,10 +697,12 @@ class Tracker:
         pair = None
         if len(blobs) == 2:
             pair = triangulate_blobs(self.cameras, blobs, t, shifts, shift_sigma)
-            if pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m):
+            missed = pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m)
+            if pair is not None:
+                self._rays_checked(missed)
+            if missed:
                 # The two cameras' rays miss each other: out of sync, or one blob is not the
                 # ball. Counted; the blob nearer the prediction is kept.
-                self.ray_rejects += 1
                 keep = min(blobs, key=lambda k: _ray_distance(self.cameras[k], blobs[k], p_pred))
                 blobs, times = {keep: blobs[keep]}, {keep: times[keep]}
         if len(blobs) == 2:
@@ -1149,6 +1171,8 @@ class Tracker:
                         seen.append(point.position_m)
                         out.append((point, blobs, {a: frames[a].t_s, b: frames[b].t_s}))
         if rejected_by_rays and not out:
+            # (Counted, but not as the rig's disagreement: with no ball followed, two cameras'
+            # blobs are often of two different things.)
             self.ray_rejects += 1
         if not out:
             # No pair agrees (a camera sees only part of a low-contrast ball, or none of it):
