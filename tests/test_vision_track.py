@@ -414,6 +414,7 @@ def test_sporadic_ray_misses_are_not_a_rig_out_of_sync(rig):
     for missed in [True, True, False, False, True] + [False] * RAY_WINDOW:
         tracker._rays_checked(missed)
     assert not tracker.rays_disagree
+    assert tracker.disagree_misses == RAY_DISAGREE  # (every instant a pair: 240 + 240)
     for _ in range(RAY_DISAGREE - 1):
         tracker._rays_checked(True)
     assert not tracker.rays_disagree

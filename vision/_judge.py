@@ -49,7 +49,6 @@ from ._frame_check import FRAME_EDGE_RATIO_RIG, frame_edge_ratio, frame_mismatch
 from ._goal import GoalFrame
 from ._track import (
     MAX_SPEED_MPS,
-    RAY_DISAGREE,
     RAY_WINDOW,
     Track,
     Tracker,
@@ -841,9 +840,9 @@ class Judge:
             # too poor to tell them apart.)
             return (f"the cameras disagree about the ball's position: at {rejects} of "
                     f"{self.instants} instants every camera saw a ball whose rays miss the "
-                    f"others' ({RAY_DISAGREE} or more of {RAY_WINDOW} running): the streams are "
-                    f"out of sync (check t0 and fps), a camera's "
-                    f"calibration is wrong, or a video is too poor to tell the ball from other "
+                    f"others' ({self.tracker.disagree_misses} or more of {RAY_WINDOW} running): "
+                    f"the streams are out of sync (check t0 and fps), a camera's calibration is "
+                    f"wrong, or a video is too poor to tell the ball from other "
                     f"things (heavy compression, low light)")
         gaps, expected = [], []
         for track in self.tracker.history:

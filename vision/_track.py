@@ -41,7 +41,8 @@ MAX_SPEED_MPS = 45.0
 # that missed each other. Out of sync or miscalibrated, a moving ball's rays miss at instant
 # after instant; a degraded video's wrong blob misses now and then (MPEG-4's keyframes, one
 # instant in 16: benchmarks/README.md). Six is what a 240 frames/s rig's clip never reached
-# in all when it was in sync.
+# in all when it was in sync; a rig whose second camera is slower pairs at only some instants
+# and needs as many fewer (three at least).
 RAY_WINDOW = 24
 RAY_DISAGREE = 6
 # No player's head or carried object moves this fast; a kicked ball does.
@@ -522,6 +523,9 @@ class Tracker:
         self.ray_rejects = 0
         self.rays_disagree = False
         self._ray_checks: deque[bool] = deque(maxlen=RAY_WINDOW)
+        rates = sorted((c.fps for c in cameras), reverse=True)
+        pair_share = (rates[1] if len(rates) > 1 else rates[0]) / self.fps
+        self.disagree_misses = max(3, int(round(RAY_DISAGREE * pair_share)))
         # Whether measurements near the goal are refined (the judge turns it off once it has
         # decided the play).
         self.precise = True
@@ -545,7 +549,7 @@ class Tracker:
         # track predicts it: whether their rays missed.
         self.ray_rejects += missed
         self._ray_checks.append(missed)
-        if sum(self._ray_checks) >= RAY_DISAGREE:
+        if sum(self._ray_checks) >= self.disagree_misses:
             self.rays_disagree = True
 
     def _new_track(self) -> Track:
