@@ -610,10 +610,9 @@ def report(rows):
               f"{ceiling:.0f} frames/s for each of the {cams} camera(s)")
         rejects = [r.get("ray_rejects", 0) for r in rs]
         if rs[0]["cameras"] > 1:
-            print(f"  instants whose rays all missed (out-of-sync test; it fires at "
-                  f"max(6 x the share of instants two cameras have frames in, 3 % of the "
-                  f"second-fastest rate)): median {np.median(rejects):.0f}, max "
-                  f"{max(rejects)} per clip")
+            print(f"  instants whose rays all missed: median {np.median(rejects):.0f}, max "
+                  f"{max(rejects)} per clip (the out-of-sync test fires at 6 of the followed "
+                  f"ball's latest 24 paired instants, fewer for a slower second camera)")
         centre = [v for r in rs for v in r.get("centre_px", [])]
         ratio = [v for r in rs for v in r.get("radius_ratio", [])]
         if centre:

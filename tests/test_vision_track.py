@@ -400,9 +400,9 @@ def test_a_jump_beyond_a_candidates_reach_starts_its_motion_afresh():
 
 
 def test_sporadic_ray_misses_are_not_a_rig_out_of_sync(rig):
-    # A degraded video's wrong blob now and then (MPEG-4 keyframes: one instant in 16) over a
-    # long live stream is counted, never taken for cameras out of sync, however many it adds
-    # up to; the misses of a rig out of sync, instant after instant, are.
+    # A degraded video's wrong blob now and then (one instant in 16) over a long live stream
+    # is counted, never taken for cameras out of sync, however many it adds up to; the misses
+    # of a rig out of sync, instant after instant, are.
     from vision._track import RAY_DISAGREE, RAY_WINDOW
 
     goal, cameras = rig

@@ -39,9 +39,9 @@ MAX_SPEED_MPS = 45.0
 # The cameras disagree (out of sync, or miscalibrated) when of the latest RAY_WINDOW instants
 # at which the followed ball's blobs in two cameras were paired, RAY_DISAGREE or more had rays
 # that missed each other. Out of sync or miscalibrated, a moving ball's rays miss at instant
-# after instant; a degraded video's wrong blob misses now and then (MPEG-4's keyframes, one
-# instant in 16: benchmarks/README.md). Six is what a 240 frames/s rig's clip never reached
-# in all when it was in sync; a rig whose second camera is slower pairs at only some instants
+# after instant; a degraded video's wrong blob misses now and then (benchmarks/README.md,
+# "Cameras out of sync"). Six is what a 240 frames/s rig's clip never reached in all when it
+# was in sync; a rig whose second camera is slower pairs at only some instants
 # and needs as many fewer (three at least).
 RAY_WINDOW = 24
 RAY_DISAGREE = 6
