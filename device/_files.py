@@ -94,7 +94,8 @@ def load_key(path: str | os.PathLike[str]) -> bytes:
     try:
         data = path.read_bytes()
     except OSError as exc:
-        raise KeyFileError(f"cannot read key file {path}: {exc.strerror or exc}") from None
+        name = str(path) if len(str(path)) <= 120 else str(path)[:117] + "..."
+        raise KeyFileError(f"cannot read key file {name}: {exc.strerror or exc}") from None
     if len(data) == KEY_SIZE:
         key = data
     else:

@@ -162,6 +162,22 @@ def test_render_a_given_track_and_bad_flags(tmp_path, capsys):
         assert code == 2 and message in err, err
 
 
+def test_paths_the_file_system_refuses_are_one_line_errors(calibration_inputs, capsys):
+    # A name longer than the file system takes (255 bytes a name here): the refusal in one
+    # line, the name cut short, exit 2, never an internal error; nothing written.
+    d, _ = calibration_inputs
+    huge = str(d / ("y" * 5000))
+    for argv in (["render", "--scene", "shot", "--out", huge],
+                 ["calibrate", "--image", huge, "--points", str(d / "points.json"),
+                  "--intrinsics", str(d / "K.json"), "--out", str(d / "c.json")],
+                 ["judge", "--calibration", huge, "--video", huge]):
+        code, _, err = run(capsys, *argv)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and "error:" in lines[0], err
+        assert "name too long" in lines[0] and len(lines[0]) < 400, lines[0]
+    assert sorted(p.name for p in d.iterdir()) == ["K.json", "frame.png", "points.json"]
+
+
 def test_render_cameras_at_their_own_rates_and_starts(tmp_path, capsys):
     # One rate and start per camera: the calibration says them, and each video has the
     # frames its camera takes in the clip (t0 + i / fps before its end).

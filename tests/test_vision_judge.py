@@ -349,6 +349,22 @@ def test_live_camera_that_is_not_there(clips, capfd):
     assert code == 2 and "camera 97" in one_error(err)
     code = main(["judge", "--calibration", str(clips["goal"] / "calib.json")])
     assert code == 2 and "--video" in one_error(capfd.readouterr().err)
+    # A negative index (OpenCV's "any camera", which crashed the process where there is
+    # none) and one beyond the devices' numbers: the range named, nothing opened.
+    for index in ("-1", "100"):
+        code = main(["judge", "--calibration", str(clips["goal"] / "calib.json"), "--camera",
+                     index])
+        err = capfd.readouterr().err
+        assert code == 2 and f"camera {index}: a device index is 0-99" in one_error(err)
+
+
+def test_a_video_path_too_long_for_the_file_system(clips, capsys):
+    # The file system's own refusal, in one line with the name cut short: no internal error.
+    clip = clips["goal"]
+    for name in ("x" * 5000, "x" * 5000 + "%05d.png"):
+        code, _, err = judge(capsys, clip, videos=[name, clip / "cam1.mp4"])
+        line = one_error(err)
+        assert code == 2 and "File name too long" in line and len(line) < 200, line
 
 
 def test_bounded_memory_restarts_long_tracks(clips, monkeypatch):

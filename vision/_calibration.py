@@ -298,21 +298,25 @@ def load_calibration(path: str | os.PathLike[str]) -> Calibration:
     Raises:
         CalibrationError: unreadable, not JSON, or not a usable calibration (one line).
     """
+    name = str(path) if len(str(path)) <= 120 else str(path)[:117] + "..."
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise CalibrationError(f"calibration {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationError(f"calibration {path}: cannot read it ({exc})") from None
+        raise CalibrationError(f"calibration {name}: no such file") from None
+    except OSError as exc:
+        raise CalibrationError(f"calibration {name}: cannot read it "
+                               f"({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise CalibrationError(f"calibration {name}: cannot read it ({exc})") from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise CalibrationError(f"calibration {path}: not JSON ({exc.msg} at line "
+        raise CalibrationError(f"calibration {name}: not JSON ({exc.msg} at line "
                                f"{exc.lineno})") from None
     try:
         return calibration_from_dict(obj)
     except CalibrationError as exc:
-        raise CalibrationError(f"calibration {path}: {exc}") from None
+        raise CalibrationError(f"calibration {name}: {exc}") from None
 
 
 def save_calibration(calibration: Calibration, path: str | os.PathLike[str]) -> None:

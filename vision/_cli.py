@@ -392,7 +392,8 @@ def _run_judge(args: argparse.Namespace) -> int:
     missing = [n for n in names if n not in given]
     used = [calib.camera(n) for n in names if n in given]
     if missing:
-        print(f"kickopt judge: note: no video for camera(s) {', '.join(missing)}; judging "
+        print(f"kickopt judge: note: no {'live camera' if args.camera else 'video'} for "
+              f"camera(s) {', '.join(missing)}; judging "
               f"with {', '.join(c.name for c in used)}", file=sys.stderr)
     from ._calibration import Calibration
 

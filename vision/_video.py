@@ -23,9 +23,19 @@ import numpy as np
 
 from ._calibration import Camera
 
+# The highest device index taken for a live camera (V4L2 numbers /dev/video0-63; OpenCV reads
+# 100 and up as a backend's base plus an index, its old API).
+MAX_DEVICE_INDEX = 99
+
 
 class VideoError(ValueError):
     """A video that cannot be judged; the message is one line naming the file."""
+
+
+def _short(path, chars: int = 120) -> str:
+    # A path as an error names it: a huge one cut (the line stays readable).
+    text = str(path)
+    return text if len(text) <= chars else text[: chars - 3] + "..."
 
 
 @dataclass
@@ -89,12 +99,16 @@ class FileSource:
         self.realtime = realtime
         self.epoch_s = camera.t0_s if epoch_s is None else epoch_s
         self.name = str(path)
-        images = image_sequence(self.path)
-        if images is None:
-            if not self.path.exists():
-                raise VideoError(f"video {path}: no such file")
-            if not self.path.is_file():
-                raise VideoError(f"video {path}: not a regular file")
+        try:
+            images = image_sequence(self.path)
+            if images is None:
+                if not self.path.exists():
+                    raise VideoError(f"video {_short(path)}: no such file")
+                if not self.path.is_file():
+                    raise VideoError(f"video {_short(path)}: not a regular file")
+        except OSError as exc:
+            # (A name longer than the file system's limit, a folder that cannot be read.)
+            raise VideoError(f"video {_short(path)}: {exc.strerror or exc}") from None
         try:
             if images is None:
                 self.container = av.open(str(self.path), "r")
@@ -251,6 +265,9 @@ class CameraSource:
         self.camera = camera
         self.camera_index = camera_index
         self.name = f"camera {device}"
+        if not 0 <= device <= MAX_DEVICE_INDEX:
+            # (OpenCV takes -1 for "any camera", and crashes on it where there is none.)
+            raise VideoError(f"camera {device}: a device index is 0-{MAX_DEVICE_INDEX}")
         # OpenCV warns on stderr for a device it cannot open; the error below says it in one
         # line (the warning would be a second, in OpenCV's words).
         level = cv2.utils.logging.getLogLevel()

@@ -15,7 +15,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from ._args import EXIT_INTERNAL, EXIT_USAGE, CliError, Parser
+from ._args import EXIT_INTERNAL, EXIT_USAGE, CliError, Parser, quote
 
 COMMANDS = (
     "kickopt._cli._simulate",
@@ -84,6 +84,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 (a bug: say so in one line, not as bad input)
         if os.environ.get("KICKOPT_DEBUG") == "1":
             raise
+        if isinstance(exc, OSError) and exc.filename is not None:
+            # The file system refused a path the user gave (or one made from it): too long
+            # a name, a folder that is not there or cannot be written. Not a bug.
+            print(f"kickopt {command}: error: {quote(exc.filename)}: "
+                  f"{exc.strerror or exc}", file=sys.stderr)
+            return EXIT_USAGE
         message = str(exc).splitlines()[0] if str(exc) else ""
         print(f"kickopt {command}: internal error: {type(exc).__name__}: {message[:200]} "
               "(KICKOPT_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
