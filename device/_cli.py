@@ -11,6 +11,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import secrets
 import signal
 import sys
@@ -149,6 +150,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def _fail(message: str, code: int) -> int:
+    # One line, whatever the user gave: a huge value (a path, a port) cut short.
+    message = re.sub(r"\S{121,}", lambda m: m.group(0)[:117] + "...", message)
     sys.stderr.write(f"{_PROG}: error: {message}\n")
     sys.stderr.flush()
     return code

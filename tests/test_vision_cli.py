@@ -176,6 +176,11 @@ def test_paths_the_file_system_refuses_are_one_line_errors(calibration_inputs, c
         assert code == 2 and len(lines) == 1 and "error:" in lines[0], err
         assert "name too long" in lines[0] and len(lines[0]) < 400, lines[0]
     assert sorted(p.name for p in d.iterdir()) == ["K.json", "frame.png", "points.json"]
+    # argparse's and the band's errors list a huge value as it is: cut short too.
+    for argv in (["simulate", "--out", huge], ["band", "pair", "--port", huge, "--key", huge]):
+        code, _, err = run(capsys, *argv)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and len(lines[0]) < 400, err
 
 
 def test_render_cameras_at_their_own_rates_and_starts(tmp_path, capsys):

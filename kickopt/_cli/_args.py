@@ -80,6 +80,9 @@ class Parser(argparse.ArgumentParser):
         # argparse quotes whole values ("invalid choice: 'xxxx...'"): cut long ones.
         message = re.sub(r"'([^']{" + str(QUOTE_CHARS + 1) + r",})'",
                          lambda m: quote(m.group(1)), message)
+        # ... and lists others as they are ("unrecognized arguments: --out xxxx...").
+        message = re.sub(r"[^\s']{" + str(QUOTE_CHARS + 1) + r",}",
+                         lambda m: m.group(0)[: QUOTE_CHARS - 3] + "...", message)
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
