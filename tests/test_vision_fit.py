@@ -1247,3 +1247,75 @@ def test_a_segment_followed_far_past_the_goal_is_judged_on_the_window_nearest_it
     state.fits[0] = _segment_fit(observed_s=(t_near - 0.05, times[-1]), margin_m=-0.3)
     judge._refit_nearest(track, state)
     assert calls == [] and state.fits[0].margin_m == -0.3
+
+
+def _shot_at_the_post():
+    # A shot at the left post (the flight of a looks-240 clip's, whose ball deflected along the
+    # one camera that still saw it): the flight as it would go on were the post not there,
+    # the times from 0.25 s before it runs into the post, and when that is.
+    import dataclasses
+
+    unobstructed = dataclasses.replace(GOAL, width_m=GOAL.width_m + 2.0)
+    y0 = np.array([-0.954, -9.112, 0.11, -6.894, 20.503, 4.015, 9.50, 3.19, -16.33])
+    path = build_path("football", unobstructed, y0, duration_s=0.7)
+    into = GOAL.post_bar_distance_m(path.position_m) < GOAL.ball_radius_m
+    t_post = float(path.t_s[int(np.argmax(into))])
+    crossing = law10_truth(path, unobstructed)
+    assert into.any() and crossing.goal and crossing.crossing_t_s > t_post
+    # (Round the real post's inner face and on, inside the real goal's mouth: a goal if the
+    # path were the ball's.)
+    assert abs(crossing.crossing_m[0]) < GOAL.width_m / 2
+    return path, t_post, crossing.crossing_t_s
+
+
+def test_a_path_through_the_post_is_no_balls():
+    # Seen up to its crossing of the line, the path runs through the post on the way: the
+    # ball hit the post there (deflected along the rays), so the fit decides nothing; seen to
+    # a frame before the post and followed on, the path stops at the post, short of the line.
+    # (Fails on main: a goal, +18 mm, its crossing 14 mm inside the post's face.)
+    from vision._crossing import woodwork_hit
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    path, t_post, t_cross = _shot_at_the_post()
+    rng = np.random.default_rng(5)
+    for t_last, seen_through in ((t_cross + 0.5 / FPS, True), (t_post - 1.0 / FPS, False)):
+        times = np.arange(t_last - 0.25, t_last + 1e-9, 1 / FPS)
+        obs = _observe(path, cams, times, 0.4, rng, fitter.max_obs)
+        p0, v0 = path.state_at(times[0])
+        r = _fit(fitter.air, initial_theta(False, p0, v0), cams, obs)
+        span = times[-1] - times[0]
+        t_end = (t_cross - times[0]) + 2.0 / FPS
+        t_hit = woodwork_hit(r, GOAL, 0.0, t_end, span)
+        assert t_hit is not None and abs(t_hit + times[0] - t_post) < 0.002
+        fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, t_end, span,
+                     np.full(2 * len(times), 0.4))
+        if seen_through:
+            assert fit.margin_sigma_m == np.inf
+        else:
+            assert np.isfinite(fit.margin_sigma_m) and fit.crossing_m is None
+            assert fit.margin_m < -GOAL.ball_radius_m / 2
+            assert fit.margin_t_s <= t_post + 1e-3
+
+
+def test_a_path_that_passes_the_post_is_not_cut_there():
+    # The same flight 0.1 m further from the post (its surface clear of the post's by 3 cm
+    # or more): nowhere does it run into the woodwork.
+    import dataclasses
+
+    from vision._crossing import woodwork_hit
+
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    path, t_post, t_cross = _shot_at_the_post()
+    shifted = dataclasses.replace(path, position_m=path.position_m + np.array([0.1, 0.0, 0.0]))
+    clear = GOAL.post_bar_distance_m(shifted.position_m) - GOAL.ball_radius_m
+    assert clear.min() > 0.03
+    times = np.arange(t_cross - 0.25, t_cross + 1.0 / FPS, 1 / FPS)
+    obs = _observe(shifted, cams, times, 0.4, np.random.default_rng(6), fitter.max_obs)
+    p0, v0 = shifted.state_at(times[0])
+    r = _fit(fitter.air, initial_theta(False, p0, v0), cams, obs)
+    span = times[-1] - times[0]
+    assert woodwork_hit(r, GOAL, 0.0, span, span) is None
+    fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, span, span, np.full(2 * len(times), 0.4))
+    assert np.isfinite(fit.margin_sigma_m) and fit.crossing_m is not None

@@ -82,6 +82,9 @@ TOGETHER_SHARE = 0.9
 # into speed (a hollow sphere's, I = 2/3 m r^2).
 # How many standard errors of a fit's speed at a contact it may exceed that bound by.
 SPEED_LIMIT_SIGMAS = 3.0
+# How far (in standard errors of its position) a fitted path must run into a post or the bar
+# for the ball to have hit it (:func:`woodwork_hit`): three, as the other tests of a fit.
+WOODWORK_SIGMAS = 3.0
 
 
 @dataclass
@@ -566,6 +569,10 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         z = _interp(r, t_past)[0][:, 2]
         if np.any(z < goal.ball_radius_m - GROUND_DIP_M) and z[0] >= goal.ball_radius_m:
             t_end = float(t_past[np.argmax(z < goal.ball_radius_m)])
+    t_hit = woodwork_hit(r, goal, t_first, t_end, t_last_obs)
+    if t_hit is not None and t_hit >= t_last_obs:
+        # Followed on, the path runs into a post or the bar: it stops there (the ball hit it).
+        t_end = t_hit
     span = max(t_end - t_first, 1e-6)
     n = max(int(span / (r.grid_t_s[1] - r.grid_t_s[0]) * 8), 16)
     t = np.linspace(t_first, t_end, n + 1)
@@ -587,6 +594,12 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
     dip = goal.ball_radius_m - float(np.min(pos[:, 2]))
     rms_all = _rms_px(r, sigma_px)
     if dip > GROUND_DIP_M or (float(r.chi2 / r.dof) > 9.0 and rms_all > 3.0) or rms_all > 6.0:
+        margin_sigma = math.inf
+    if t_hit is not None and t_hit < t_last_obs:
+        # ... and one that the observations carry through a post or the bar is no ball's
+        # either: the segment runs on past a contact with it (the ball deflected along the
+        # rays of the cameras that still saw it), so its path beyond the woodwork, and the
+        # crossing it may show there, is the model's, not the ball's.
         margin_sigma = math.inf
     crossing_t = crossing = crossing_sigma = None
     through_mouth = True
@@ -648,6 +661,43 @@ def assess(r: FitResult, goal: GoalFrame, track_id: int, segment: int, rolling: 
         reach_t_s=t_reach + t_ref, reach_m=st_r[:, :3], reach_v_mps=st_r[:, 3:6],
         reach_cov_m2=cov_r, start_v_mps=st_0[0, 3:6].copy(), start_cov_m2=cov_0,
         through_mouth=through_mouth)
+
+
+def woodwork_hit(r: FitResult, goal: GoalFrame, t_first: float, t_end: float,
+                 t_last_obs: float) -> float | None:
+    """When a fitted path runs into a post or the bar, or None where it does not.
+
+    The path runs into the woodwork where the ball's surface goes through a post's or the
+    bar's by more than WOODWORK_SIGMAS standard errors of the path's position there (the fit's
+    and the systematic error; past the last observation, the unmodelled acceleration's too):
+    a ball that did that hit it, and its path from then on is not the model's. The time is
+    where that run into it began (the surfaces first met).
+
+    Arguments:
+        r: the fit.
+        goal: the goal frame.
+        t_first, t_end: the span of the path, s (the fit's times).
+        t_last_obs: the last observation, s.
+
+    Returns:
+        The time, s (the fit's), or None.
+    """
+    t = np.linspace(t_first, t_end, max(int((t_end - t_first) / 2.5e-4), 16) + 1)
+    state, jac = _interp(r, t)
+    clear = goal.post_bar_distance_m(state[:, :3]) - goal.ball_radius_m
+    if not np.any(clear < 0.0):
+        return None
+    jp = jac[:, :3]
+    var = np.einsum("nij,jk,nik->n", jp, r.covariance + r.bias_covariance, jp)
+    model = 0.5 * MODEL_ACCEL_SIGMA_MPS2 * np.maximum(t - t_last_obs, 0.0) ** 2
+    tol = WOODWORK_SIGMAS * np.sqrt(np.maximum(var, 0.0) + SYSTEMATIC_SIGMA_M**2 + model**2)
+    hit = np.nonzero(clear < -tol)[0]
+    if not len(hit):
+        return None
+    j = int(hit[0])
+    while j > 0 and clear[j - 1] < 0.0:
+        j -= 1
+    return float(t[j])
 
 
 def crossing_along(velocity_mps: np.ndarray, depth_gradient: np.ndarray) -> np.ndarray:
