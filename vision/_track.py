@@ -719,6 +719,14 @@ class Tracker:
         if point is None or not self._plausible(point):
             self._miss(track, result)
             return
+        if (len(blobs) == 1 and sum(f is not None for f in frames) > 1
+                and self._into_woodwork(track, kin, t)):
+            # The motion followed has run into a post or the bar since two cameras last
+            # placed the ball: it hit it, and the prediction that gives a lone camera's point
+            # its depth is not its way on (deflected along that camera's rays, its images
+            # keep to the old path). A miss: the other cameras' windows widen to find it.
+            self._miss(track, result)
+            return
         innovation = point.position_m - p_pred
         s = cov_pred + point.covariance + (0.003**2) * np.eye(3)
         chi2 = float(innovation @ solve(s, innovation))
@@ -1056,6 +1064,19 @@ class Tracker:
         self.ball = None
         result.lost = True
         result.closed_segment = track.segments[-1].index
+
+    def _into_woodwork(self, track: Track, kin: Kinematics, t_s: float) -> bool:
+        """Whether the track's predicted motion ran into a post or the bar between the
+        latest observation two cameras or more placed and ``t_s``."""
+        last = next((o for o in reversed(track.observations[-64:]) if len(o.blobs) >= 2), None)
+        if last is None or last.t_s >= t_s:
+            return False
+        r = self.goal.ball_radius_m
+        p_now = kin.predict(t_s)[0]
+        if float(self.goal.post_bar_distance_m(p_now)) > r + 1.0:
+            return False  # (far from the frame: nothing to run into)
+        path = np.array([kin.predict(float(s))[0] for s in np.linspace(last.t_s, t_s, 9)])
+        return bool(np.any(self.goal.post_bar_distance_m(path) < r))
 
     def _miss(self, track: Track, result: StepResult) -> None:
         track.misses += 1
