@@ -424,3 +424,37 @@ def test_sporadic_ray_misses_are_not_a_rig_out_of_sync(rig):
     for _ in range(2 * RAY_WINDOW):
         tracker._rays_checked(False)
     assert tracker.rays_disagree
+
+
+def _along_the_post(x_m, times_s):
+    # A ball at 20 m/s straight at the goal line, 1 m up, ``x_m`` across (the left post's
+    # axis is at x = -3.72 m, y = -0.06 m: its surface 0.06 m round it), reaching the line's
+    # plane y = 0 at 20 frames.
+    t = np.asarray(times_s)[:, None]
+    return np.array([x_m, -20.0 * 20 / FPS, 1.0]) + np.array([0.0, 20.0, 0.0]) * t
+
+
+def test_a_lone_cameras_point_is_not_taken_on_a_motion_through_the_post(rig):
+    # Both cameras see the ball for 14 frames, 5 before it would meet the post. Followed
+    # on, its motion runs into the post (the ball hit it); a lone camera's point from then on
+    # would be placed on that motion (deflected along its rays, the ball's images keep to
+    # it: the looks-240 post clips, benchmarks/README.md). 0.3 m further in, it does not.
+    from vision._track import Track
+
+    goal, cameras = rig
+    rng = np.random.default_rng(9)
+    tracker = Tracker(cameras, goal, [None, None])
+    times = np.arange(14) / FPS
+    for x_m, hits in ((-3.62, True), (-3.32, False)):
+        track = Track(1)
+        for i, (t, p) in enumerate(zip(times, _along_the_post(x_m, times), strict=True)):
+            blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+            track.append(Observation(t, i, blobs, dict.fromkeys(blobs, t),
+                                     triangulate_blobs(cameras, blobs, t)))
+        kin = track.kinematics(RADIUS_M)
+        # (The post's surface meets the ball's at y = -0.06 - 0.17 cos: about frame 16.)
+        clear = goal.post_bar_distance_m(_along_the_post(x_m, np.arange(40) / FPS)) - RADIUS_M
+        assert (clear.min() < 0) == hits and (not hits or 14 < np.argmax(clear < 0) < 19)
+        assert not tracker._into_woodwork(track, kin, 14 / FPS)
+        assert tracker._into_woodwork(track, kin, 20 / FPS) == hits
+        assert tracker._into_woodwork(track, kin, 30 / FPS) == hits
