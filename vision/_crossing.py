@@ -151,6 +151,23 @@ class SegmentFit:
     lone: bool = False
 
 
+def model_sigma_px(dt_s: float, px_per_m: float) -> float:
+    """How far, in an image, the fitted path at one instant may lie from the ball's for what
+    the flight model leaves out, as seen from an observation ``dt_s`` away, px.
+
+    The aero model's unmodelled acceleration (:data:`MODEL_ACCEL_SIGMA_MPS2`: the drag's and
+    the lift's coefficients, the spin's decay) bends the ball's path from the model's by
+    ``a dt^2 / 2`` over a time ``dt``: an observation that far from the instant of interest
+    places the path there no better than that, whatever its own error. (The same error the
+    crossing's stated error holds for a path followed past its last observation.)
+
+    Arguments:
+        dt_s: the time between the observation and the instant, s.
+        px_per_m: the image scale at the observation (focal length over depth), px/m.
+    """
+    return 0.5 * MODEL_ACCEL_SIGMA_MPS2 * dt_s * dt_s * px_per_m
+
+
 def came_to_rest(rolling: bool, reach_v_mps: np.ndarray | None, window: list) -> bool:
     """Whether a segment's ball ends at rest: a roll seen still at its end in every camera
     (:func:`~vision._track.ends_at_rest`), or whose fit has come to rest there (slower than
@@ -217,7 +234,8 @@ class SegmentFitter:
     def fit(self, track: Track, segment: int, *, closed: bool,
             after_flight: bool = False, knot=None, end_knot=None,
             until_s: float | None = None, pins: tuple[bool, bool] = (False, False),
-            speed_limit_mps: float | None = None) -> SegmentFit | None:
+            speed_limit_mps: float | None = None,
+            near_s: float | None = None) -> SegmentFit | None:
         """Fit the latest window of a segment and read its margin and crossing.
 
         Arguments:
@@ -240,6 +258,10 @@ class SegmentFitter:
                 segment (a passive one: see :func:`passive_speed_limit`), or None. A model
                 whose speed at ``knot`` exceeds it by more than SPEED_LIMIT_SIGMAS standard
                 errors is not the ball's (unless no model keeps to it).
+            near_s: fit the path near this time, s (see :func:`model_sigma_px`): each
+                centre's error has the model's own error there added, the unmodelled
+                acceleration carried over the time between them. None: the model is held
+                exact over the window.
 
         Returns:
             The :class:`SegmentFit`, or None when the segment has too few observations.
@@ -290,6 +312,9 @@ class SegmentFitter:
                 # that is a part of it: its centre's bias, see centre_bias_px).
                 whole.append(pinhole_radius_px(self.cameras[k], o.point.position_m,
                                                self.goal.ball_radius_m))
+                if near_s is not None:
+                    sig[-1] = math.hypot(sig[-1], model_sigma_px(
+                        o.frame_times[k] - near_s, whole[-1] / self.goal.ball_radius_m))
                 # The blob radius gives the depth, loosely: shading, blur and compression
                 # bias it by 10-25 % and scatter it by 15 % (benchmarks/README.md); gravity (in
                 # the air) and the ground (rolling) add to it.

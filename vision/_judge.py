@@ -372,8 +372,9 @@ class Judge:
 
     def _fit(self, track: Track, segment: int, closed: bool,
              end_knot=None, until_s: float | None = None,
-             end_by_pairs: bool = False) -> SegmentFit | None:
-        # ``end_by_pairs``: ``end_knot`` comes from a fit of two cameras or more.
+             end_by_pairs: bool = False, near_s: float | None = None) -> SegmentFit | None:
+        # ``end_by_pairs``: ``end_knot`` comes from a fit of two cameras or more. ``near_s``:
+        # the path fitted near that time (see SegmentFitter.fit), not kept as the segment's.
         start = time.perf_counter()
         # Whether the ball may have been in the air just before (unless the segment before
         # it was a roll that explains its images, or there was none).
@@ -393,9 +394,12 @@ class Judge:
                               pins=(by_pairs, end_by_pairs),
                               speed_limit_mps=passive_speed_limit(
                                   before, track.segment_points(segment)[0].t_s,
-                                  1.0 / self.fitter.fps, self.goal) if by_pairs else None)
+                                  1.0 / self.fitter.fps, self.goal) if by_pairs else None,
+                              near_s=near_s)
         self.fit_seconds += time.perf_counter() - start
         self.fits += 1
+        if near_s is not None:
+            return fit
         if fit is not None:
             self.states[track.id].fits[segment] = fit
         self.states[track.id].last_fit_instant = self.instants
@@ -444,7 +448,7 @@ class Judge:
                 and all(r < FRAME_EDGE_RATIO_RIG for r in self._frame_ratios.values()))
 
     def _emit_goal(self, track: Track, state: _TrackState, fit: SegmentFit,
-                   frame: Frame) -> list[Decision]:
+                   frame: Frame, closed: bool = False) -> list[Decision]:
         if self._cameras_disagree:
             return []  # cameras out of sync: the end of the stream says so, no goal
         if not state.seen_outside:
@@ -462,8 +466,42 @@ class Judge:
                                      earlier=list(state.fits.values()))
         if self._goal_doubt(track, fit, decision) is not None:
             return []  # (the play's end says uncertain)
+        self._crossing_near(track, fit, decision, closed)
         state.goal = decision
         return [decision]
+
+    def _crossing_near(self, track: Track, fit: SegmentFit, decision: Decision,
+                       closed: bool) -> None:
+        """Where and when a goal's flight crossed, from its path fitted near the crossing.
+
+        The window fitted for the decision spans up to 0.3 s of flight; far from the crossing
+        its observations place the path there through the model, and the model leaves out
+        an acceleration of MODEL_ACCEL_SIGMA_MPS2 (the same window refitted with each
+        centre's error widened by what that bends the path over its time from the crossing,
+        :func:`~vision._crossing.model_sigma_px`). Each camera's centres are off the same
+        way over a segment (shading, a part of the ball seen), and a path from one camera's
+        biased centres, carried by the model over the window, moves the crossing further
+        than the same bias near it does. The decision (its verdict and margin) stays the
+        first fit's; its crossing (``t``, ``x``, ``z`` and their stated errors) is the
+        refit's, where that is a flight of two cameras or more entering through the mouth
+        and inside it by K_SIGMA of its errors (as the decision's was). Only a crossing of
+        the fit's own segment, seen."""
+        if (fit.rolling or fit.lone or fit.crossing_m is None
+                or decision.extra.get("crossing_observed") is False
+                or "crossing_segment" in decision.extra
+                or "crossing_at_contact" in decision.extra):
+            return
+        near = self._fit(track, fit.segment, closed=closed, near_s=fit.crossing_t_s)
+        if (near is None or near.rolling or near.lone or near.crossing_m is None
+                or not near.through_mouth or not math.isfinite(near.margin_sigma_m)
+                or near.crossing_sigma_m is None):
+            return
+        x, z = float(near.crossing_m[0]), float(near.crossing_m[2])
+        sx, sz = near.crossing_sigma_m
+        if not self._inside_mouth(x, z, sx, sz):
+            return
+        decision.t_s, decision.x_m, decision.z_m = float(near.crossing_t_s), x, z
+        decision.extra["crossing_sigma_m"] = [round(float(sx), 4), round(float(sz), 4)]
 
     def _goal_doubt(self, track: Track, fit: SegmentFit, decision: Decision) -> str | None:
         """Why a goal ``decision`` on ``fit`` is not certain after all (its reason for
@@ -576,7 +614,7 @@ class Judge:
             fit = self._fit(track, part, closed=True)
             if fit is not None and verdict(fit.margin_m, fit.margin_sigma_m,
                                            final=False) is Verdict.GOAL:
-                return self._emit_goal(track, state, fit, frame)
+                return self._emit_goal(track, state, fit, frame, closed=True)
         return []
 
     def _maybe_rest(self, track: Track, state: _TrackState, frame: Frame) -> list[Decision]:
