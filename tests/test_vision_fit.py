@@ -1319,3 +1319,73 @@ def test_a_path_that_passes_the_post_is_not_cut_there():
     assert woodwork_hit(r, GOAL, 0.0, span, span) is None
     fit = assess(r, GOAL, 1, 0, False, times[0], 0.0, span, span, np.full(2 * len(times), 0.4))
     assert np.isfinite(fit.margin_sigma_m) and fit.crossing_m is not None
+
+
+def _shot_with_an_unmodelled_pull(accel_mps2):
+    # An 18 m/s shot (kickopt's aero flight) whose ball also feels a constant acceleration the
+    # model leaves out (``accel_mps2``, m/s^2: a drag crisis, a spin's decay), seen by both
+    # cameras over the judge's 0.3 s window to 3 frames past its crossing; the crossing on
+    # that path, located to 10 microseconds.
+    from types import SimpleNamespace
+
+    from vision import Blob
+    from vision._reconstruct import Point3
+    from vision._track import Observation
+
+    cams = _cams()
+    y0 = np.array([-2.0, -7.0, 0.2, 2.5, 18.0, 6.0, 0.0, 0.0, 0.0])
+    path = build_path("football", GOAL, y0, duration_s=1.0)
+    t_model = law10_truth(path, GOAL).crossing_t_s
+    times = np.arange(0.0, t_model + 3 / FPS, 1 / FPS)
+    times = times[times >= times[-1] - 0.3]
+
+    def at(t):
+        return path.position_at(t) + 0.5 * np.asarray(accel_mps2) * (t - times[0])[:, None] ** 2
+
+    dense = np.arange(times[0], times[-1], 1e-5)
+    inside = GOAL.box_depth_m(at(dense)) >= 0.0
+    assert inside[-1] and not inside[0]
+    crossing = at(dense[[int(np.argmax(inside))]])[0]
+    rng = np.random.default_rng(4)
+    window = []
+    for i, t in enumerate(times):
+        p = at(np.array([t]))
+        blobs = {}
+        for k, cam in enumerate(cams):
+            u, v = project(cam, p)[0] + rng.normal(0.0, 0.4, 2)
+            radius = 0.9 * cam.focal_px * 0.11 / float(p[0] @ cam.R[2] + cam.tvec[2])
+            blobs[k] = Blob(u, v, radius, 0.0, 0.0, 380.0, 1.0, 90.0, False, False, 0.4)
+        window.append(Observation(t, i, blobs, {0: t, 1: t},
+                                  Point3(t, p[0], np.eye(3) * 0.01**2, (0, 1))))
+    return SimpleNamespace(id=1, segment_points=lambda k: window), crossing, cams
+
+
+def test_a_goals_crossing_from_its_path_fitted_near_it():
+    # The model's own error (MODEL_ACCEL_SIGMA_MPS2, 3 m/s^2 against the flight: more drag
+    # than the model's, as in a drag crisis) bends the ball's path from the fitted one by
+    # millimetres a tenth of a second away: the whole window fitted as exact misses the
+    # crossing by over 5 mm, outside 1.5 of its stated errors; fitted near the crossing (each
+    # centre's error widened by that bend over its time from it) the crossing is within 4 mm
+    # of the truth and within 2 of its stated errors.
+    from vision._crossing import MODEL_ACCEL_SIGMA_MPS2
+
+    v0 = np.array([2.5, 18.0, 6.0])
+    pull = -MODEL_ACCEL_SIGMA_MPS2 * v0 / np.linalg.norm(v0)
+    track, crossing, cams = _shot_with_an_unmodelled_pull(pull)
+    fitter = SegmentFitter(cams, GOAL, "football")
+    whole = fitter.fit(track, 0, closed=False)
+    near = fitter.fit(track, 0, closed=False, near_s=whole.crossing_t_s)
+    miss = [np.array(f.crossing_m - crossing)[[0, 2]] for f in (whole, near)]
+    assert np.hypot(*miss[0]) > 0.005
+    assert np.any(np.abs(miss[0]) > 1.5 * np.array(whole.crossing_sigma_m))
+    assert np.hypot(*miss[1]) < 0.004
+    assert np.all(np.abs(miss[1]) < 2.0 * np.array(near.crossing_sigma_m))
+
+
+def test_model_sigma_px_is_the_unmodelled_accelerations_bend_in_the_image():
+    from vision._crossing import MODEL_ACCEL_SIGMA_MPS2, model_sigma_px
+
+    # 0.1 s away at 125 px/m: a t^2 / 2 = 15 mm, 1.9 px.
+    assert model_sigma_px(0.1, 125.0) == pytest.approx(0.5 * MODEL_ACCEL_SIGMA_MPS2 * 0.01 * 125)
+    assert model_sigma_px(-0.1, 125.0) == model_sigma_px(0.1, 125.0)
+    assert model_sigma_px(0.0, 125.0) == 0.0
