@@ -68,6 +68,10 @@ LONE_RAY_SCALES = tuple(np.linspace(0.3, 3.0, 28))
 # frames/s 24 instants, over which a ball arriving from the air at 1 m/s or more falls 10 cm
 # (on_the_ground's tolerance is 3 sigma or 3 cm).
 ENDED_ROLLING_S = 0.1
+# How much larger a goal's crossing's stated errors may grow, fitted near the crossing, for
+# that fit to stand for the crossing (see Judge._crossing_near; on the kept clips every
+# other refit grew them by 1.22 times at most, shot-1601's by 2.1).
+NEAR_SIGMA_GROWTH = 1.5
 
 
 @dataclass
@@ -499,6 +503,13 @@ class Judge:
         x, z = float(near.crossing_m[0]), float(near.crossing_m[2])
         sx, sz = near.crossing_sigma_m
         if not self._inside_mouth(x, z, sx, sz):
+            return
+        if max(sx / max(fit.crossing_sigma_m[0], 1e-9),
+               sz / max(fit.crossing_sigma_m[1], 1e-9)) > NEAR_SIGMA_GROWTH:
+            # The crossing rests on the observations far from it (those near it, few or
+            # poor, place it no better than half as well again as the whole window): the
+            # refit has too little to place it by, and the decision's stands (2cam-240
+            # shot-1601: 2.1 times the errors, 42 mm off against 6.7; benchmarks/README.md).
             return
         decision.t_s, decision.x_m, decision.z_m = float(near.crossing_t_s), x, z
         decision.extra["crossing_sigma_m"] = [round(float(sx), 4), round(float(sz), 4)]
