@@ -1389,3 +1389,31 @@ def test_model_sigma_px_is_the_unmodelled_accelerations_bend_in_the_image():
     assert model_sigma_px(0.1, 125.0) == pytest.approx(0.5 * MODEL_ACCEL_SIGMA_MPS2 * 0.01 * 125)
     assert model_sigma_px(-0.1, 125.0) == model_sigma_px(0.1, 125.0)
     assert model_sigma_px(0.0, 125.0) == 0.0
+
+
+def test_a_goals_crossing_is_the_refits_only_where_its_errors_grow_by_half_at_most(monkeypatch):
+    # The decision's crossing (x = 1.0 m, errors 6 and 4 mm) against refits near it: one that
+    # places it 3 mm away with errors 1.2 times as large stands; one whose errors are twice
+    # as large (the observations near the crossing place it poorly: 2cam-240 shot-1601) does
+    # not, nor one outside the mouth by its errors.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Decision, Verdict
+    from vision._judge import NEAR_SIGMA_GROWTH, Judge
+    from vision._track import Track
+
+    R = GOAL.ball_radius_m
+    judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    first = _segment_fit(margin_m=0.05, crossing_t_s=0.2, crossing_m=np.array([1.0, R, 1.0]),
+                         crossing_sigma_m=(0.006, 0.004))
+    cases = [((1.003, 1.0), 1.2, 1.003), ((1.02, 1.0), 2.0, 1.0), ((3.66, 1.0), 1.0, 1.0)]
+    assert 1.2 < NEAR_SIGMA_GROWTH < 2.0
+    for (x, z), growth, kept_x in cases:
+        near = _segment_fit(margin_m=0.05, crossing_t_s=0.201, crossing_m=np.array([x, R, z]),
+                            crossing_sigma_m=(0.006 * growth, 0.004 * growth))
+        monkeypatch.setattr(judge, "_fit", lambda *a, near=near, **k: near)
+        decision = Decision(Verdict.GOAL, 0.2, 10, 0.21, 1.0, 1.0, 0.05, 0.005, 1, "",
+                            extra={"crossing_sigma_m": [0.006, 0.004]})
+        judge._crossing_near(Track(1), first, decision, closed=False)
+        assert decision.x_m == kept_x
+        assert decision.extra["crossing_sigma_m"][0] == round(
+            0.006 * (growth if kept_x != 1.0 else 1.0), 4)
