@@ -1399,10 +1399,12 @@ def test_a_goals_crossing_is_the_refits_only_where_its_errors_grow_by_half_at_mo
     from vision._calibration import Calibration, GoalSpec
     from vision._decision import Decision, Verdict
     from vision._judge import NEAR_SIGMA_GROWTH, Judge
-    from vision._track import Track
+    from vision._track import Segment, Track
 
     R = GOAL.ball_radius_m
     judge = Judge(Calibration(_cams(), GoalSpec("football", 7.32, 2.44, 0.12), R))
+    track = Track(1)
+    track.segments = [Segment(0, 0, 0)]
     first = _segment_fit(margin_m=0.05, crossing_t_s=0.2, crossing_m=np.array([1.0, R, 1.0]),
                          crossing_sigma_m=(0.006, 0.004))
     cases = [((1.003, 1.0), 1.2, 1.003), ((1.02, 1.0), 2.0, 1.0), ((3.66, 1.0), 1.0, 1.0)]
@@ -1413,7 +1415,7 @@ def test_a_goals_crossing_is_the_refits_only_where_its_errors_grow_by_half_at_mo
         monkeypatch.setattr(judge, "_fit", lambda *a, near=near, **k: near)
         decision = Decision(Verdict.GOAL, 0.2, 10, 0.21, 1.0, 1.0, 0.05, 0.005, 1, "",
                             extra={"crossing_sigma_m": [0.006, 0.004]})
-        judge._crossing_near(Track(1), first, decision, closed=False)
+        judge._crossing_near(track, first, decision, closed=False)
         assert decision.x_m == kept_x
         assert decision.extra["crossing_sigma_m"][0] == round(
             0.006 * (growth if kept_x != 1.0 else 1.0), 4)

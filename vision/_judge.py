@@ -491,6 +491,7 @@ class Judge:
         and inside it by K_SIGMA of its errors (as the decision's was). Only a crossing of
         the fit's own segment, seen."""
         if (fit.rolling or fit.lone or fit.crossing_m is None
+                or not 0 <= fit.segment < len(track.segments)
                 or decision.extra.get("crossing_observed") is False
                 or "crossing_segment" in decision.extra
                 or "crossing_at_contact" in decision.extra):
