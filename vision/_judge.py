@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _linalg
 from ._calibration import Calibration
+from ._contact import deepest_at_contact
 from ._crossing import (
     LONE_DEPTH_SCALES,
     LONE_GROUND_RMS_PX,
@@ -730,6 +731,25 @@ class Judge:
             if held and state.fits[k].margin_m < old.margin_m:
                 state.fits[k] = old
 
+    def _deepest_at_contacts(self, track: Track, state: _TrackState) -> None:
+        # A segment ended by a contact is cut where the images stop following it, often a
+        # frame or two before the contact (a leg or hands over the ball): its margin is taken
+        # where its fitted path meets the motion after it, if deeper (see vision._contact).
+        # Only a fit of the segment's end by two cameras or more (a lone camera's path is
+        # scaled along its rays; the points after are triangulated), and only the points of
+        # the same ball after it that two cameras or more placed.
+        for k in sorted(state.fits):
+            fit = state.fits[k]
+            if (k + 1 >= len(track.segments) or fit.lone or fit.at_rest
+                    or not self._joins_next(track, k)):
+                continue
+            obs = track.segment_points(k)
+            if not obs or abs(obs[-1].t_s - fit.observed_s[1]) > 1e-9:
+                continue  # (a fit of a window before the segment's end)
+            after = [o.point for o in track.observations[track.segments[k + 1].first:]
+                     if len(o.blobs) >= 2]
+            state.fits[k] = deepest_at_contact(fit, after, self.goal)
+
     def _refit_if_it_holds(self, track: Track, state: _TrackState, k: int, **kwargs) -> None:
         # Segment k fitted again (``kwargs``: :meth:`_fit`'s); its earlier fit is kept where
         # the new one holds nothing.
@@ -780,6 +800,7 @@ class Judge:
                 done.add(track.segments[part].first)
         self._pin_ends(track, state)
         self._refit_nearest(track, state)
+        self._deepest_at_contacts(track, state)
         frame_no = self.last_frame if frame is None else frame.index
         t_now = self.last_t_s if frame is None else frame.t_s
         fit = best_fit([f for f in state.fits.values() if self._decides(track, f)])
