@@ -126,7 +126,7 @@ def contact_on_path(fit: SegmentFit, points: list[Point3], goal: GoalFrame) -> C
 
     Returns:
         The :class:`Contact`, or None where the fit holds nothing, too few points follow it,
-        or the path and the later motion do not meet on the path followed.
+        or the path and one later motion do not meet on the path followed.
     """
     t = fit.reach_t_s
     if (t is None or len(t) < 3 or not math.isfinite(fit.margin_sigma_m)
@@ -138,10 +138,14 @@ def contact_on_path(fit: SegmentFit, points: list[Point3], goal: GoalFrame) -> C
         return None
     chi2 = _profile(fit, points, goal.ball_radius_m)
     i = int(np.argmin(chi2))
-    if not math.isfinite(chi2[i]) or i == len(t) - 1:
-        return None
     # (The motion after: a position given by the path, a velocity and an acceleration.)
     dof = max(3 * len(points) - 6, 1)
+    if (not math.isfinite(chi2[i]) or i == len(t) - 1
+            or chi2[i] > dof + 5.0 * math.sqrt(2.0 * dof)):
+        # The meeting is beyond the path followed, or the path and one motion after it do
+        # not explain the points (a chi-square 5 standard deviations beyond its degrees of
+        # freedom, as Tracker._one_motion holds one motion to).
+        return None
     level = chi2[i] + chi2[i] / dof
     lo = _crossing_time(t, chi2, level, i, -1)
     hi = _crossing_time(t, chi2, level, i, +1)

@@ -1,0 +1,144 @@
+"""The deepest point of a segment that a contact ended: where its fitted path meets the motion
+after it (vision._contact), against a synthetic clearance whose contact falls between frames."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from kickopt._integrate import RK4
+from kickopt._presets import GRAVITY_MPS2
+from vision import Blob, GoalFrame, look_at, project
+from vision._calibration import Camera
+from vision._camera import intrinsics
+from vision._contact import contact_on_path, deepest_at_contact
+from vision._crossing import SegmentFitter
+from vision._motion import RollingBall, integrate_samples
+from vision._reconstruct import Point3
+from vision._track import Observation
+
+GOAL = GoalFrame.from_preset("football")
+R = GOAL.ball_radius_m
+FPS = 120.0  # (the rate of the other fit tests: the same compiled fits serve)
+POINT_SIGMA_M = 0.004
+
+
+def _cams():
+    out = []
+    for k, (pos, target) in enumerate([((13.0, 0.3, 5.0), (0.0, 0.0, 1.0)),
+                                       ((-10.0, -9.0, 6.5), (0.0, -0.5, 1.0))]):
+        rvec, tvec = look_at(pos, target)
+        out.append(Camera(f"cam{k}", (1280, 720), intrinsics((1280, 720), 45.0),
+                          np.array([-0.05, 0.01, 0.0, 0.0, 0.0]), rvec, tvec, FPS))
+    return tuple(out)
+
+
+def _roll():
+    # A ball rolling over the line at 5 m/s, 0.2 m from the goal's centre.
+    y0 = np.array([0.2, -1.6, R, 0.0, 5.0, 0.0, -5.0 / R, 0.0, 0.0])
+    _, ys, _ = integrate_samples(RollingBall(rolling_resistance=0.1), y0, -1e9,
+                                 RK4(step_s=5e-4, t_max_s=0.6))
+    ys = np.vstack([y0, np.asarray(ys)])
+    return np.arange(len(ys)) * 5e-4, ys
+
+
+def _clearance(margin_m=0.03, frames_short=1.4, v_out=(1.5, -9.0, 2.5), seen_from=1,
+               cleared=True):
+    """A roll cleared ``margin_m`` past the line: its segment's last observation
+    ``frames_short`` frames before the contact (the defender's leg over the ball from then),
+    the next frame's point still on the roll, the later ones on the clearance (the frames after the
+    last before ``seen_from`` unseen; not ``cleared``: the roll goes on). Returns the segment's
+    closed fit, the points after it, the contact's time and the clearance's position at a
+    time."""
+    cams = _cams()
+    fitter = SegmentFitter(cams, GOAL, "football")
+    ts, ys = _roll()
+    t_c = float(np.interp(R + margin_m, ys[:, 1], ts))
+    p_c = np.array([np.interp(t_c, ts, ys[:, j]) for j in range(3)])
+
+    def roll_at(t):
+        return np.array([np.interp(t, ts, ys[:, j]) for j in range(3)])
+
+    def out_at(t):
+        d = t - t_c
+        return p_c + np.array(v_out) * d + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * d * d])
+
+    rng = np.random.default_rng(3)
+    t_last = t_c - frames_short / FPS
+    window = []
+    for i, t in enumerate(np.arange(t_last - 0.3, t_last + 1e-9, 1 / FPS)):
+        p = roll_at(t)
+        blobs = {}
+        for k, cam in enumerate(cams):
+            r = cam.focal_px * R / float(p @ cam.R[2] + cam.tvec[2])
+            uv = project(cam, p[None])[0] + rng.normal(0.0, 0.3, 2)
+            blobs[k] = Blob(uv[0], uv[1], r, 0.0, 0.0, np.pi * r * r, 1.0, 60.0, False, False,
+                            0.3)
+        point = Point3(t, p + rng.normal(0.0, POINT_SIGMA_M, 3),
+                       np.eye(3) * POINT_SIGMA_M**2, tuple(blobs))
+        window.append(Observation(t, i, blobs, {k: t for k in blobs}, point))
+    track = SimpleNamespace(id=1, segment_points=lambda k: window)
+    fit = fitter.fit(track, 0, closed=True)
+    after = []
+    for n in range(seen_from, seen_from + 11):
+        t = t_last + n / FPS
+        p = roll_at(t) if t <= t_c or not cleared else out_at(t)
+        after.append(Point3(t, p + rng.normal(0.0, POINT_SIGMA_M, 3),
+                            np.eye(3) * POINT_SIGMA_M**2, (0, 1)))
+    return fit, after, t_c, out_at
+
+
+def test_a_clearance_past_the_line_is_judged_at_the_contact_between_frames():
+    fit, after, t_c, _ = _clearance()
+    # The segment ends 1.4 frames (58 mm at 5 m/s) before the contact: its own margin, even
+    # followed half a frame on, is short of the line, and no goal.
+    assert fit.margin_m < 0.0
+    assert fit.margin_m + 3.0 * fit.margin_sigma_m > 0.0  # (uncertain)
+    contact = contact_on_path(fit, after, GOAL)
+    assert contact is not None
+    assert abs(contact.t_s - t_c) < 0.25 / FPS
+    assert contact.interval_s[0] <= t_c + 0.1 / FPS and t_c - 0.1 / FPS <= contact.interval_s[1]
+    deepest = deepest_at_contact(fit, after, GOAL)
+    err = deepest.margin_m - 0.03
+    assert abs(err) < 3.0 * deepest.margin_sigma_m
+    assert abs(err) < 0.01
+    assert deepest.margin_m - 3.0 * deepest.margin_sigma_m > 0.0  # a goal
+    # Its uncertainty is no smaller than the fit's own (the cameras' biases move both).
+    assert deepest.margin_sigma_m >= fit.margin_sigma_m
+    assert deepest.margin_t_s == contact.t_s
+    # The fit's path, short of the line, has no crossing; followed to the contact it has,
+    # where the roll crossed (the centre at y = r), within its error.
+    ts, ys = _roll()
+    assert fit.crossing_m is None
+    assert fit.observed_s[1] < deepest.crossing_t_s < contact.t_s
+    assert abs(deepest.crossing_t_s - float(np.interp(R, ys[:, 1], ts))) < 0.2 / FPS
+    x_true = float(np.interp(deepest.crossing_t_s, ts, ys[:, 0]))
+    assert abs(deepest.crossing_m[0] - x_true) < 3.0 * deepest.crossing_sigma_m[0]
+    assert deepest.through_mouth
+
+
+def test_a_contact_short_of_the_line_keeps_the_clearance_short():
+    fit, after, t_c, _ = _clearance(margin_m=-0.03)
+    deepest = deepest_at_contact(fit, after, GOAL)
+    assert abs(deepest.margin_m + 0.03) < 3.0 * deepest.margin_sigma_m
+    assert deepest.margin_m + 3.0 * deepest.margin_sigma_m < 0.0  # no goal
+    assert deepest.crossing_m is None
+
+
+def test_no_contact_is_placed_beyond_the_path_followed():
+    # The segment's last observation 4.5 frames before the contact (the ball unseen behind
+    # the defender meanwhile): the contact is beyond the three frames the fitted path is
+    # followed past its end, where that path is not known; the fit stands as it is.
+    fit, after, t_c, _ = _clearance(frames_short=4.5, seen_from=5)
+    assert contact_on_path(fit, after, GOAL) is None
+    assert deepest_at_contact(fit, after, GOAL) is fit
+
+
+def test_a_path_that_goes_on_has_no_contact_deeper_than_its_stated_error():
+    # No contact: the points after the segment go on along the roll (a cut the tracker made
+    # in one path). Whatever meeting is found, its depth is the roll's there within the
+    # stated error.
+    fit, after, t_c, _ = _clearance(cleared=False)
+    ts, ys = _roll()
+    deepest = deepest_at_contact(fit, after, GOAL)
+    true_depth = float(np.interp(deepest.margin_t_s, ts, ys[:, 1])) - R
+    assert abs(deepest.margin_m - true_depth) < 3.0 * deepest.margin_sigma_m
