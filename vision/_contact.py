@@ -81,10 +81,11 @@ def _chi2(d: np.ndarray, cov: np.ndarray) -> float:
     return float(d @ solve(cov + 1e-12 * np.eye(3), d))
 
 
-def _profile(fit: SegmentFit, points: list[Point3], radius_m: float) -> np.ndarray:
-    # The chi-square of the points with the contact at each of the path's sample times.
+def _profile(fit: SegmentFit, points: list[Point3], radius_m: float, end: int) -> np.ndarray:
+    # The chi-square of the points with the contact at each of the path's sample times, up to
+    # the ``end``-th (inf beyond).
     out = np.full(len(fit.reach_t_s), np.inf)
-    for i, t_c in enumerate(fit.reach_t_s):
+    for i, t_c in enumerate(fit.reach_t_s[:end + 1]):
         before = [p for p in points if p.t_s <= t_c]
         after = [p for p in points if p.t_s > t_c]
         if len(after) < MIN_AFTER - 1:
@@ -136,11 +137,18 @@ def contact_on_path(fit: SegmentFit, points: list[Point3], goal: GoalFrame) -> C
     points = [p for p in points if t_last + 1e-9 < p.t_s <= t[-1] + AFTER_S]
     if len(points) < MIN_AFTER:
         return None
-    chi2 = _profile(fit, points, goal.ball_radius_m)
+    end = len(t) - 1
+    if not fit.rolling:
+        # A flight's path meets the ground at the latest where it comes down to it: the
+        # ground is a contact (followed on, the path runs into it).
+        low = np.nonzero(fit.reach_m[:, 2] < goal.ball_radius_m)[0]
+        if len(low):
+            end = int(low[0])
+    chi2 = _profile(fit, points, goal.ball_radius_m, end)
     i = int(np.argmin(chi2))
     # (The motion after: a position given by the path, a velocity and an acceleration.)
     dof = max(3 * len(points) - 6, 1)
-    if (not math.isfinite(chi2[i]) or i == len(t) - 1
+    if (not math.isfinite(chi2[i]) or (i == end and end == len(t) - 1)
             or chi2[i] > dof + 5.0 * math.sqrt(2.0 * dof)):
         # The meeting is beyond the path followed, or the path and one motion after it do
         # not explain the points (a chi-square 5 standard deviations beyond its degrees of
