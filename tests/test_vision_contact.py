@@ -142,3 +142,60 @@ def test_a_path_that_goes_on_has_no_contact_deeper_than_its_stated_error():
     deepest = deepest_at_contact(fit, after, GOAL)
     true_depth = float(np.interp(deepest.margin_t_s, ts, ys[:, 1])) - R
     assert abs(deepest.margin_m - true_depth) < 3.0 * deepest.margin_sigma_m
+
+
+def test_the_judge_gives_the_clearance_past_the_line_at_its_contact():
+    # The whole judge's end of play on the tracked clearance: the roll's segment, its last
+    # observation 1.4 frames before the contact (the next frame's ball hidden by the
+    # defender's leg), and the clearance's segment. On main the margin is the roll's fit's,
+    # short of the line, and the play uncertain; taken at the contact, it is the goal the
+    # clearance came too late to stop.
+    from vision._calibration import Calibration, GoalSpec
+    from vision._decision import Verdict
+    from vision._judge import Judge, _TrackState
+    from vision._reconstruct import triangulate_blobs
+    from vision._track import Segment, Track
+
+    cams = _cams()
+    judge = Judge(Calibration(cams, GoalSpec("football", 7.32, 2.44, 0.12), R))
+    ts, ys = _roll()
+    t_c = float(np.interp(R + 0.03, ys[:, 1], ts))
+    p_c = np.array([np.interp(t_c, ts, ys[:, j]) for j in range(3)])
+    v_out = np.array([1.5, -9.0, 2.5])
+    t_last = t_c - 1.4 / FPS
+    times = np.arange(t_last - 0.4, t_last + 12.5 / FPS, 1.0 / FPS)
+    rng = np.random.default_rng(4)
+    track = Track(1)
+    for i, t in enumerate(times):
+        if t_last + 1e-9 < t <= t_c:
+            continue  # (the leg over the ball)
+        if t <= t_c:
+            p = np.array([np.interp(t, ts, ys[:, j]) for j in range(3)])
+        else:
+            d = t - t_c
+            p = p_c + v_out * d + np.array([0.0, 0.0, -0.5 * GRAVITY_MPS2 * d * d])
+        blobs = {}
+        for k, cam in enumerate(cams):
+            u, v = project(cam, p[None])[0] + rng.normal(0.0, 0.3, 2)
+            r = cam.focal_px * R / float(p @ cam.R[2] + cam.tvec[2])
+            blobs[k] = Blob(u, v, r, 0.0, 0.0, np.pi * r * r, 1.0, 90.0, False, False, 0.3)
+        point = triangulate_blobs(cams, blobs, t)
+        track.observations.append(Observation(t, i, blobs, {0: t, 1: t}, point,
+                                              0 if t <= t_last + 1e-9 else 1))
+    n0 = sum(o.segment == 0 for o in track.observations)
+    track.segments = [Segment(0, 0, n0 - 1, closed=True),
+                      Segment(1, n0, len(track.observations) - 1, closed=True)]
+    for s in track.segments:
+        s.refined = (s.first, s.last)
+    state = judge.states.setdefault(1, _TrackState(seen_outside=True, relevant=True))
+    depth = GOAL.box_depth_m(np.array([o.point.position_m for o in track.observations]))
+    i_deep = int(np.argmax(depth))
+    state.deepest_raw = (float(depth[i_deep]), 0.005, track.observations[i_deep].t_s, i_deep)
+    state.deepest_point = track.observations[i_deep].point.position_m.copy()
+    own = judge._fit(track, 0, closed=True)
+    judge._fit(track, 1, closed=True)
+    assert own.margin_m < 0.0 < own.margin_m + 3.0 * own.margin_sigma_m  # short: uncertain
+    (d,) = judge._finalise(track, state, None)
+    assert d.verdict is Verdict.GOAL
+    assert abs(d.margin_m - 0.03) < 3.0 * d.uncertainty_m
+    assert abs(d.margin_m - 0.03) < 0.01
