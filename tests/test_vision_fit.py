@@ -1419,3 +1419,29 @@ def test_a_goals_crossing_is_the_refits_only_where_its_errors_grow_by_half_at_mo
         assert decision.x_m == kept_x
         assert decision.extra["crossing_sigma_m"][0] == round(
             0.006 * (growth if kept_x != 1.0 else 1.0), 4)
+
+
+def test_contact_knot_is_where_the_earlier_path_meets_the_post_not_one_already_on_it():
+    # A ball at 20 m/s straight at the left post (its axis at x = -3.72, y = -0.06; the
+    # ball's surface meets the post's 0.05 m in front of its axis line, the two 0.1 m apart
+    # across): seen last 2.5 ms before it meets the post, the contact is where the path
+    # meets it. Seen last at the post already (seed 511 off the post: the ball's last point
+    # there was after the contact, placed across the posts by two rays nearly along each
+    # other), the path then is not where the ball left: no knot.
+    from vision._crossing import contact_knot
+
+    r = GOAL.ball_radius_m
+    x, z = -3.62, 1.0
+    y_meet = -0.06 - np.sqrt((r + 0.06) ** 2 - 0.1**2)
+    for t_to_post, knot in ((0.0025, True), (-0.001, False)):
+        t = np.linspace(0.1, 0.125, 101)
+        y = y_meet - 20.0 * t_to_post + 20.0 * (t - 0.1)
+        pos = np.stack([np.full_like(t, x), y, np.full_like(t, z)], axis=1)
+        vel = np.tile([0.0, 20.0, 0.0], (len(t), 1))
+        cov = np.tile(np.eye(3) * 1e-6, (len(t), 1, 1))
+        before = _segment_fit(reach_t_s=t, reach_m=pos, reach_v_mps=vel, reach_cov_m2=cov)
+        found = contact_knot(before, 0.1083, np.array([8.0, 10.0, 0.0]), GOAL)
+        assert (found is not None) == knot
+        if knot:
+            assert found[0] == pytest.approx(0.1 + t_to_post, abs=3e-4)
+            assert GOAL.post_bar_distance_m(found[1]) == pytest.approx(r, abs=0.006)

@@ -855,7 +855,15 @@ def contact_knot(before: SegmentFit, t_next_s: float, v_next_mps: np.ndarray, go
     pos, vel, cov = before.reach_m[span], before.reach_v_mps[span], before.reach_cov_m2[span]
     r = goal.ball_radius_m
     # (A ball rolling on the ground touches it throughout: its contact is something else.)
-    touch = ((pos[:, 2] <= r) | (goal.post_bar_distance_m(pos) <= r)) & (not before.rolling)
+    woodwork = goal.post_bar_distance_m(pos) <= r
+    if woodwork[0]:
+        # The path touches a post or the bar already at the earlier segment's last
+        # observation: the contact was then or before, and its last points may be the ball's
+        # after it (a blob at the post placed across the posts by two rays nearly along
+        # each other): where the path is then is not where the ball left (seed 511 off the
+        # post: 108 mm from it, the next segment pinned there crossing the line 111 mm off).
+        return None
+    touch = ((pos[:, 2] <= r) | woodwork) & (not before.rolling)
     if np.any(touch):
         k = int(np.argmax(touch))
         return float(t[k]), pos[k].copy(), cov[k].copy()
