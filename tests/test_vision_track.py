@@ -458,3 +458,27 @@ def test_a_lone_cameras_point_is_not_taken_on_a_motion_through_the_post(rig):
         assert not tracker._into_woodwork(track, kin, 14 / FPS)
         assert tracker._into_woodwork(track, kin, 20 / FPS) == hits
         assert tracker._into_woodwork(track, kin, 30 / FPS) == hits
+
+
+def test_a_lone_rest_far_wide_of_the_goal_leaves_no_goal_in_no_doubt(rig):
+    # Off the post and away: the ball rolls to rest 10 m wide of the goal, seen by one camera,
+    # its depth along the rays known to 15 %: the margin's error, the spread at one error of
+    # the scale either way (3.4 m: seed 524 off the post), puts the line within 3 of them, but
+    # no scale within 3 errors brings the ball into the goal box. A rest 2 cm short, one camera
+    # along the line, is still in doubt.
+    import dataclasses
+
+    from vision._crossing import SegmentFitter
+    from vision._decision import no_goal_doubt
+
+    goal, cameras = rig
+    fitter = SegmentFitter(cameras, goal, "football")
+    deepest = _fit(0, -0.34, 0.005)
+    for at_m, doubt in (((10.2, -1.5, RADIUS_M), False), ((0.5, RADIUS_M - 0.02, RADIUS_M), True)):
+        p = np.array([at_m] * 5)
+        rest = dataclasses.replace(_fit(2, float(goal.box_depth_m(p[0])), 0.01, at_rest=True),
+                                   path_m=p, lone=True)
+        rest = fitter._depth_scale_doubt(rest, cameras[1], rolling=True)
+        assert rest.margin_m + 3.0 * rest.margin_sigma_m >= 0.0
+        assert (rest.scaled_depth_m >= 0.0) == doubt
+        assert (no_goal_doubt([deepest, rest], deepest) is rest) == doubt

@@ -85,6 +85,9 @@ SPEED_LIMIT_SIGMAS = 3.0
 # How far (in standard errors of its position) a fitted path must run into a post or the bar
 # for the ball to have hit it (:func:`woodwork_hit`): three, as the other tests of a fit.
 WOODWORK_SIGMAS = 3.0
+# How many standard errors of a lone camera's depth scale a decision allows for (the
+# decisions' K_SIGMA, vision._decision): see SegmentFit.scaled_depth_m.
+SCALE_SIGMAS = 3.0
 
 
 @dataclass
@@ -149,6 +152,11 @@ class SegmentFit:
     # One camera alone saw the fitted window (its depth along the rays is that camera's
     # scale: the ball's size, gravity, and any contact pinned from other cameras).
     lone: bool = False
+    # A lone camera's fit: the deepest its path gets into the goal box at any depth scale
+    # within SCALE_SIGMAS of the scale's error, the fit's own error added the same way, m (the
+    # margin's error is the spread at one error either way, as if the depth were linear in
+    # the scale; far from the goal it is not). None for a fit of two cameras or more.
+    scaled_depth_m: float | None = None
 
 
 def model_sigma_px(dt_s: float, px_per_m: float) -> float:
@@ -505,6 +513,10 @@ class SegmentFitter:
             scaled = c + scale * (fit.path_m - c)
             spread = max(spread, abs(float(np.max(self.goal.box_depth_m(scaled)))
                                      - fit.margin_m))
+        wide = np.linspace(max(1.0 - SCALE_SIGMAS * sigma_scale, 0.05),
+                           1.0 if rolling else 1.0 + SCALE_SIGMAS * sigma_scale, 13)
+        fit.scaled_depth_m = SCALE_SIGMAS * fit.margin_sigma_m + max(
+            float(np.max(self.goal.box_depth_m(c + s * (fit.path_m - c)))) for s in wide)
         fit.margin_sigma_m = math.sqrt(fit.margin_sigma_m**2 + spread**2)
         if fit.crossing_m is not None and fit.crossing_sigma_m is not None:
             d = (fit.crossing_m - c) * sigma_scale

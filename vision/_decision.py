@@ -119,7 +119,10 @@ def no_goal_doubt(fits: list[SegmentFit], deepest: SegmentFit) -> SegmentFit | N
     # (A segment at rest throughout also ends at rest: ``ends_at_rest`` covers both.)
     doubt = [f for f in fits if f is not deepest and f.ends_at_rest
              and math.isfinite(f.margin_sigma_m)
-             and f.margin_m + K_SIGMA * f.margin_sigma_m >= 0.0]
+             and f.margin_m + K_SIGMA * f.margin_sigma_m >= 0.0
+             # (A lone camera's rest that no depth scale within 3 errors of its own puts
+             # in the goal box is certainly short, whatever its margin's error.)
+             and (f.scaled_depth_m is None or f.scaled_depth_m >= 0.0)]
     return max(doubt, key=lambda f: f.margin_m + K_SIGMA * f.margin_sigma_m, default=None)
 
 
