@@ -21,9 +21,10 @@ rig with looks beyond the renderer's random ranges: low sun, dim drifting light,
 frame exposed, heavy noise and compression), ``1cam-60`` (one camera at 60 fps),
 ``seed-30fps`` (seed 003's kick-speed test: one 640x480 camera at 30 fps, futsal),
 ``looks-240`` (the 2cam-240 rig under looks beyond the random ranges the other way: hard
-midday sun, overcast, a dry pitch with an orange ball, a yellow ball on dark grass) and
+midday sun, overcast, a dry pitch with an orange ball, a yellow ball on dark grass),
 ``2cam-240-1080p`` (the 2cam-240 kicks with 1920x1080 cameras; ``--only 2cam-240-1080p`` for
-it alone). ``--size WxH`` renders every 1280x720 group at another size instead.
+it alone) and ``woodwork-240`` (forty more kicks off the posts and the bar, seeds 510-529,
+under every look). ``--size WxH`` renders every 1280x720 group at another size instead.
 
 ``--mixed 240,120`` judges a handful of the ``2cam-240`` kicks (shots, post, bar, stopped,
 cleared) twice: as rendered at 240 + 240 and with the cameras at the given rates (group
@@ -163,6 +164,15 @@ def plan(quick: bool, size=None, preset=None):
             seed = 1300 + 5 * j + k
             out.append((("looks-240", fam, seed, dict(look=look, **kw, **two), False),
                         k == 0))
+    # More kicks off the woodwork (group woodwork-240): the posts and the bar at seeds
+    # 510-529, the looks cycling through the plain one and OTHER_LOOKS, decoys in every
+    # fourth; none in the quick sample.
+    cycle = [None, "overcast", "yellow", "bright", "dry"]
+    for fam in ("post", "bar"):
+        for k, seed in enumerate(range(510, 530)):
+            look = cycle[k % len(cycle)]
+            kw = dict(two) if look is None else dict(two, look=look)
+            out.append((("woodwork-240", fam, seed, kw, k % 4 == 3), False))
     return [entry for entry, in_quick in out if in_quick or not quick]
 
 
