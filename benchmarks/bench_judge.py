@@ -305,7 +305,7 @@ def judge_row(clip: Path, group: str, family: str, seed: int, name: str, truth: 
               cameras: int, fps: float, decoys: bool) -> dict:
     """Judge one kept clip and score it against its truth (one printed line, one row)."""
     decisions, instants, wall, judge = judge_clip(clip)
-    row = {"group": group, "family": family, "seed": seed, "scene": name,
+    row = {"clip": clip.name, "group": group, "family": family, "seed": seed, "scene": name,
            "decoys": decoys, "cameras": cameras, "fps": fps,
            "instants": instants, "wall_s": wall, "instants_per_s": instants / wall,
            "steady_instants_per_s": judge.steady_per_s,
