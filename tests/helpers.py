@@ -87,3 +87,19 @@ def vacuum_path(start, velocity, t):
     t = np.asarray(t, dtype=float)[..., None]
     start, velocity = np.asarray(start, float), np.asarray(velocity, float)
     return start + velocity * t + 0.5 * np.array([0.0, 0.0, -G]) * t * t
+
+
+def fit_test_cameras(fps: float = 120.0) -> tuple:
+    """The two 1280x720 cameras of the judge's fit tests (one beside the line, one oblique
+    in front), at ``fps`` (120: one rate, so the tests share the compiled fits)."""
+    from vision import look_at
+    from vision._calibration import Camera
+    from vision._camera import intrinsics
+
+    out = []
+    for k, (pos, target) in enumerate([((13.0, 0.3, 5.0), (0.0, 0.0, 1.0)),
+                                       ((-10.0, -9.0, 6.5), (0.0, -0.5, 1.0))]):
+        rvec, tvec = look_at(pos, target)
+        out.append(Camera(f"cam{k}", (1280, 720), intrinsics((1280, 720), 45.0),
+                          np.array([-0.05, 0.01, 0.0, 0.0, 0.0]), rvec, tvec, fps))
+    return tuple(out)

@@ -4,12 +4,11 @@ after it (vision._contact), against a synthetic clearance whose contact falls be
 from types import SimpleNamespace
 
 import numpy as np
+from helpers import fit_test_cameras
 
 from kickopt._integrate import RK4
 from kickopt._presets import GRAVITY_MPS2
-from vision import Blob, GoalFrame, look_at, project
-from vision._calibration import Camera
-from vision._camera import intrinsics
+from vision import Blob, GoalFrame, project
 from vision._contact import contact_on_path, deepest_at_contact
 from vision._crossing import SegmentFitter
 from vision._motion import RollingBall, integrate_samples
@@ -23,13 +22,7 @@ POINT_SIGMA_M = 0.004
 
 
 def _cams():
-    out = []
-    for k, (pos, target) in enumerate([((13.0, 0.3, 5.0), (0.0, 0.0, 1.0)),
-                                       ((-10.0, -9.0, 6.5), (0.0, -0.5, 1.0))]):
-        rvec, tvec = look_at(pos, target)
-        out.append(Camera(f"cam{k}", (1280, 720), intrinsics((1280, 720), 45.0),
-                          np.array([-0.05, 0.01, 0.0, 0.0, 0.0]), rvec, tvec, FPS))
-    return tuple(out)
+    return fit_test_cameras(FPS)
 
 
 def _roll():

@@ -3,11 +3,10 @@ trajectories (the optax L-BFGS variant is compared in benchmarks/bench_judge.py)
 
 import numpy as np
 import pytest
+from helpers import fit_test_cameras
 
 from kickopt import Aero
-from vision import GoalFrame, look_at, project
-from vision._calibration import Camera
-from vision._camera import intrinsics
+from vision import GoalFrame, project
 from vision._crossing import SegmentFitter, assess
 from vision._fit import CameraStack, fit_segment, initial_theta, pad_observations
 from vision._motion import RollingBall, integrate_samples
@@ -22,13 +21,7 @@ FPS = 120.0  # the rate of the end-to-end tests: the same compiled fits serve bo
 
 
 def _cams():
-    out = []
-    for k, (pos, target) in enumerate([((13.0, 0.3, 5.0), (0.0, 0.0, 1.0)),
-                                       ((-10.0, -9.0, 6.5), (0.0, -0.5, 1.0))]):
-        rvec, tvec = look_at(pos, target)
-        out.append(Camera(f"cam{k}", (1280, 720), intrinsics((1280, 720), 45.0),
-                          np.array([-0.05, 0.01, 0.0, 0.0, 0.0]), rvec, tvec, FPS))
-    return tuple(out)
+    return fit_test_cameras(FPS)
 
 
 def _fit(fitter, theta0, cams, obs):
