@@ -286,6 +286,12 @@ def calibration_from_dict(obj: Any) -> Calibration:
                        goal=GoalSpec(preset_name, width, height, line), ball_radius_m=radius)
 
 
+def short_path(path, chars: int = 120) -> str:
+    """A path as an error message names it: a huge one cut short (the line stays readable)."""
+    text = str(path)
+    return text if len(text) <= chars else text[: chars - 3] + "..."
+
+
 def load_calibration(path: str | os.PathLike[str]) -> Calibration:
     """Read and check a calibration file.
 
@@ -298,7 +304,7 @@ def load_calibration(path: str | os.PathLike[str]) -> Calibration:
     Raises:
         CalibrationError: unreadable, not JSON, or not a usable calibration (one line).
     """
-    name = str(path) if len(str(path)) <= 120 else str(path)[:117] + "..."
+    name = short_path(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibration import Camera
+from ._calibration import Camera, short_path
 
 # The highest device index taken for a live camera (V4L2 numbers /dev/video0-63; OpenCV reads
 # 100 and up as a backend's base plus an index, its old API).
@@ -30,12 +30,6 @@ MAX_DEVICE_INDEX = 99
 
 class VideoError(ValueError):
     """A video that cannot be judged; the message is one line naming the file."""
-
-
-def _short(path, chars: int = 120) -> str:
-    # A path as an error names it: a huge one cut (the line stays readable).
-    text = str(path)
-    return text if len(text) <= chars else text[: chars - 3] + "..."
 
 
 @dataclass
@@ -103,12 +97,12 @@ class FileSource:
             images = image_sequence(self.path)
             if images is None:
                 if not self.path.exists():
-                    raise VideoError(f"video {_short(path)}: no such file")
+                    raise VideoError(f"video {short_path(path)}: no such file")
                 if not self.path.is_file():
-                    raise VideoError(f"video {_short(path)}: not a regular file")
+                    raise VideoError(f"video {short_path(path)}: not a regular file")
         except OSError as exc:
             # (A name longer than the file system's limit, a folder that cannot be read.)
-            raise VideoError(f"video {_short(path)}: {exc.strerror or exc}") from None
+            raise VideoError(f"video {short_path(path)}: {exc.strerror or exc}") from None
         try:
             if images is None:
                 self.container = av.open(str(self.path), "r")
