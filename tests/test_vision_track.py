@@ -482,3 +482,61 @@ def test_a_lone_rest_far_wide_of_the_goal_leaves_no_goal_in_no_doubt(rig):
         assert rest.margin_m + 3.0 * rest.margin_sigma_m >= 0.0
         assert (rest.scaled_depth_m >= 0.0) == doubt
         assert (no_goal_doubt([deepest, rest], deepest) is rest) == doubt
+
+
+class _Searched:
+    """A detector whose whole-frame search finds the given blobs."""
+
+    ready = True
+
+    def __init__(self, blobs):
+        self.blobs = blobs
+
+    def search(self, frame, max_candidates=6):
+        return list(self.blobs)
+
+
+def test_the_followed_balls_point_pending_after_a_contact_is_no_candidates(rig):
+    # The first point after a post's deflection waits (pending) for the next to start the
+    # ball's new segment. A search at that instant finds the ball and a round object moving
+    # behind the line: the ball's blobs are the followed ball's, not a candidate's (a decoy's
+    # track given them was "seen outside the goal", and a goal could rest on it).
+    from types import SimpleNamespace
+
+    from vision._camera import pinhole_radius_px
+    from vision._track import StepResult, Track
+
+    goal, cameras = rig
+    rng = np.random.default_rng(8)
+    times = np.arange(12) / FPS
+    ball = Track(1)
+    for i, (t, p) in enumerate(zip(times, _flight(times), strict=True)):
+        blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+        ball.append(Observation(t, i, blobs, dict.fromkeys(blobs, t),
+                                triangulate_blobs(cameras, blobs, t)))
+    ball.confirmed = True
+    t = 12 / FPS
+    p_ball = np.array([-1.0, -0.3, 1.0])  # off the post, back into the field
+    p_decoy = np.array([-1.5, 0.8, 1.2])  # behind the line
+
+    def seen(cam, p):
+        u, v = project(cam, p[None])[0]
+        r = float(pinhole_radius_px(cam, p, RADIUS_M))
+        return Blob(u, v, r, 0.0, 0.0, 3.14 * r * r, 1.0, 90.0, False, False, 0.5)
+
+    own = {k: seen(cam, p_ball) for k, cam in enumerate(cameras)}
+    frames = [SimpleNamespace(t_s=t, index=12) for _ in cameras]
+    for pending in (True, False):
+        tracker = Tracker(cameras, goal, [_Searched([own[k], seen(cam, p_decoy)])
+                                          for k, cam in enumerate(cameras)])
+        tracker.ball = ball
+        ball.pending = (Observation(t, 12, own, dict.fromkeys(own, t),
+                                    triangulate_blobs(cameras, own, t)), np.zeros(3)) \
+            if pending else None
+        tracker._search(frames, t, 12, StepResult(t, ball))
+        found = [tr.last.point.position_m for tr in tracker.tentative]
+        near_ball = [np.linalg.norm(q - p_ball) < 0.1 for q in found]
+        assert any(np.linalg.norm(q - p_decoy) < 0.1 for q in found)
+        # (Without a point of the ball's at the instant, its blobs are a candidate's: the
+        # search finds what is there.)
+        assert any(near_ball) is not pending

@@ -1092,8 +1092,15 @@ class Tracker:
                 per_camera.append([])
                 continue
             blobs = self.detectors[k].search(frame)
-            if self.ball is not None and self.ball.last.t_s >= t - 1e-9:
-                own = self.ball.last.blobs.get(k)
+            # The followed ball's blobs at this instant are its own, taken or pending (the
+            # first point after a contact, a new segment's start if the next agrees): not a
+            # candidate's (a post's deflection made a decoy's track "seen outside the goal").
+            own_obs = None if self.ball is None else (
+                self.ball.last if self.ball.last.t_s >= t - 1e-9 else
+                self.ball.pending[0] if (self.ball.pending is not None
+                                         and self.ball.pending[0].t_s >= t - 1e-9) else None)
+            if own_obs is not None:
+                own = own_obs.blobs.get(k)
                 if own is not None:
                     blobs = [b for b in blobs if math.hypot(b.u - own.u, b.v - own.v)
                              > 2.0 * own.radius_px + own.length_px]
