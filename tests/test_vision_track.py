@@ -522,7 +522,7 @@ def test_the_followed_balls_point_pending_after_a_contact_is_no_candidates(rig):
     def seen(cam, p):
         u, v = project(cam, p[None])[0]
         r = float(pinhole_radius_px(cam, p, RADIUS_M))
-        return Blob(u, v, r, 0.0, 0.0, 3.14 * r * r, 1.0, 90.0, False, False, 0.5)
+        return Blob(u, v, r, 0.0, 0.0, np.pi * r * r, 1.0, 90.0, False, False, 0.5)
 
     own = {k: seen(cam, p_ball) for k, cam in enumerate(cameras)}
     frames = [SimpleNamespace(t_s=t, index=12) for _ in cameras]

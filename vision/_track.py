@@ -426,6 +426,14 @@ class Track:
         """The latest observation."""
         return self.observations[-1]
 
+    def observation_at(self, t_s: float) -> Observation | None:
+        """The observation at instant ``t_s``, taken or pending (the first point after a
+        contact, waiting for the next to start a new segment), else None."""
+        for obs in (self.last, None if self.pending is None else self.pending[0]):
+            if obs is not None and obs.t_s >= t_s - 1e-9:
+                return obs
+        return None
+
     def segment_points(self, index: int | None = None, limit: int | None = None):
         """Observations of a segment (default the current one), the latest ``limit``."""
         seg = self.segments[-1 if index is None else index]
@@ -1086,19 +1094,15 @@ class Tracker:
     # --------------------------------------------------------------------------- search
 
     def _search(self, frames, t, frame_no, result: StepResult) -> None:
+        # The followed ball's blobs at this instant are its own, not a candidate's (a post's
+        # deflection once gave them to a decoy's track, then "seen outside the goal").
+        own_obs = None if self.ball is None else self.ball.observation_at(t)
         per_camera: list[list[Blob]] = []
         for k, frame in enumerate(frames):
             if frame is None or not self.detectors[k].ready:
                 per_camera.append([])
                 continue
             blobs = self.detectors[k].search(frame)
-            # The followed ball's blobs at this instant are its own, taken or pending (the
-            # first point after a contact, a new segment's start if the next agrees): not a
-            # candidate's (a post's deflection made a decoy's track "seen outside the goal").
-            own_obs = None if self.ball is None else (
-                self.ball.last if self.ball.last.t_s >= t - 1e-9 else
-                self.ball.pending[0] if (self.ball.pending is not None
-                                         and self.ball.pending[0].t_s >= t - 1e-9) else None)
             if own_obs is not None:
                 own = own_obs.blobs.get(k)
                 if own is not None:
