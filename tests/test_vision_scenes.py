@@ -376,6 +376,54 @@ def test_detector_follows_the_light_of_the_whole_frame(monkeypatch):
     assert not any(math.hypot(f.u - cx, f.v - cy) < 1.0 for f in det.search(dim))
 
 
+def test_a_disc_showing_the_background_alone_is_told_from_any_ball_in_it():
+    # What a second camera says of a lone camera's point: nothing there (background, in the
+    # frame's light), or something (a ball, a faint blurred one, one of the grass's
+    # brightness but another colour); and nothing at all where it cannot tell (the image's
+    # edge, behind a post).
+    scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(640, 360))
+    det = BallDetector(scene.cameras[0], GOAL)
+    rng = np.random.default_rng(4)
+    bg = np.zeros((360, 640, 3), np.float64)
+    bg[:] = (50, 120, 60)
+    bg[(np.arange(360) // 40) % 2 == 1] *= 1.15  # mowing stripes
+    det.initialise([_frame(np.clip(bg + rng.normal(0, 2, bg.shape), 0, 255).astype(np.uint8))
+                    for _ in range(3)])
+
+    def frame(img, gain=1.0):
+        noisy = gain * img + rng.normal(0, 2, img.shape)
+        return _frame(np.clip(noisy, 0, 255).round().astype(np.uint8))
+
+    cx, cy, r = 300.3, 170.6, 10.0
+    assert det.shows_background(frame(bg), cx, cy, r)
+    assert det.shows_background(frame(bg, 0.75), cx, cy, r, 2 * r)  # a cloud: still nothing
+    yy, xx = np.mgrid[0:360, 0:640].astype(float)
+
+    def with_ball(rgb, share=1.0, along_px=0.0):
+        # The ball's disc (swept ``along_px`` across the image) covering ``share`` of each
+        # pixel it passes over in the exposure.
+        d = np.hypot(np.maximum(np.abs(xx - cx) - along_px / 2, 0.0), yy - cy)
+        inside = share * np.clip(r + 0.5 - d, 0.0, 1.0)[..., None]
+        return bg * (1.0 - inside) + np.asarray(rgb, float) * inside
+
+    assert not det.shows_background(frame(with_ball((220, 220, 220))), cx, cy, r)
+    # A streak: the ball 80 px across the exposure, a fifth of it over each pixel.
+    assert not det.shows_background(frame(with_ball((220, 220, 220), 0.2, 80.0)), cx, cy, r)
+    # Of the grass's luma but red: its colour tells it.
+    b, g, _ = bg[170, 300]
+    y_grass = float(np.dot(bg[170, 300], (0.114, 0.587, 0.299)))  # BT.601, as OpenCV's BGR2YUV
+    red = (b, 0.5 * g, (y_grass - 0.114 * b - 0.587 * 0.5 * g) / 0.299)
+    assert not det.shows_background(frame(with_ball(red)), cx, cy, r)
+    # Only a part of the disc on the ball (the point's error widens it): still something.
+    assert not det.shows_background(frame(with_ball((220, 220, 220))), cx + 25, cy, r, 2 * r)
+    assert not det.shows_background(frame(bg), 5.0, cy, r)  # not wholly in the image
+    rows, cols = np.nonzero(det.frame_mask)
+    i = len(rows) // 2
+    u, v = cols[i] + 0.5, rows[i] + 0.5
+    assert det.frame_mask[int(v) - 1:int(v) + 2, int(u) - 1:int(u) + 2].all()
+    assert not det.shows_background(frame(bg), u, v, 2.0)  # behind a post or the bar
+
+
 def test_background_median_removes_a_moving_ball():
     scene = make_scene("shot", seed=1, cams=1, fps=240.0, image_size=(320, 180))
     det = BallDetector(scene.cameras[0], GOAL)

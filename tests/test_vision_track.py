@@ -540,3 +540,113 @@ def test_the_followed_balls_point_pending_after_a_contact_is_no_candidates(rig):
         # (Without a point of the ball's at the instant, its blobs are a candidate's: the
         # search finds what is there.)
         assert any(near_ball) is not pending
+
+
+class _Measured:
+    """A detector that measures the given blob (None: nothing) wherever it is asked, finds
+    ``found`` in a whole frame, and says of any disc what ``background`` says, noting the
+    discs asked about."""
+
+    ready = True
+
+    def __init__(self, blob, background, found=()):
+        self.blob, self.background, self.found, self.asked = blob, background, found, []
+
+    def search(self, frame, max_candidates=6):
+        return list(self.found)
+
+    def measure(self, frame, u0, v0, reach_px, expected_radius_px, **kwargs):
+        return self.blob
+
+    def shows_background(self, frame, u, v, ball_radius_px, reach_px=0.0):
+        self.asked.append((u, v, ball_radius_px, reach_px))
+        return self.background
+
+
+def test_a_lone_cameras_point_where_another_camera_sees_nothing_notes_its_empty_disc(rig):
+    # Camera 0 alone sees a ball-sized blob where the flight goes; camera 1, which saw the
+    # ball until now, finds no blob. Where camera 1 shows its background alone about the
+    # point (camera 0's blob another object carried on by the prediction, or the point off
+    # along its ray), the point is kept with camera 1's empty disc (for the judge: a fitted
+    # path through such discs is no ball's); where something is there (a player in front of
+    # the ball, a blur it cannot measure), with none. Where camera 1 shows nothing there but
+    # sees the ball elsewhere (the point's depth, the prediction's, off after a contact), the
+    # two cameras' blobs place it at once.
+    from types import SimpleNamespace
+
+    from vision._camera import pinhole_radius_px
+    from vision._track import StepResult, Track
+
+    goal, cameras = rig
+    t = 12 / FPS
+    p_next = _flight(np.array([t]))[0]
+    for background, elsewhere in ((True, False), (False, False), (True, True)):
+        rng = np.random.default_rng(9)
+        track = Track(1)
+        times = np.arange(12) / FPS
+        for i, (ti, p) in enumerate(zip(times, _flight(times), strict=True)):
+            blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+            track.append(Observation(ti, i, blobs, dict.fromkeys(blobs, ti),
+                                     triangulate_blobs(cameras, blobs, ti)))
+        track.confirmed = True
+        seen = _blob(cameras[0], p_next, rng)
+        found = [_blob(cameras[1], p_next, rng)] if elsewhere else []
+        detectors = [_Measured(seen, False), _Measured(None, background, found)]
+        tracker = Tracker(cameras, goal, detectors)
+        tracker.ball = track
+        frames = [SimpleNamespace(t_s=t, index=12) for _ in cameras]
+        tracker._follow(frames, t, 12, StepResult(t, track))
+        (u, v, radius, reach), = detectors[1].asked
+        uv = project(cameras[1], p_next[None])[0]
+        assert np.hypot(u - uv[0], v - uv[1]) < 2.0
+        assert radius == pytest.approx(pinhole_radius_px(cameras[1], p_next, RADIUS_M), rel=0.05)
+        assert 0.0 < reach < 4.0 * radius
+        assert track.misses == 0 and len(track.observations) == 13
+        last = track.last
+        if elsewhere:
+            assert set(last.blobs) == {0, 1} and last.empty == ()
+            assert np.linalg.norm(last.point.position_m - p_next) < 0.02
+            continue
+        assert set(last.blobs) == {0}
+        assert np.linalg.norm(last.point.position_m - p_next) < 0.05
+        if background:
+            (disc,) = last.empty
+            assert disc.camera == 1 and disc.t_s == t
+            assert (disc.u_px, disc.v_px, disc.reach_px) == pytest.approx((u, v, reach))
+        else:
+            assert last.empty == ()
+
+
+def test_a_fitted_path_through_another_cameras_empty_discs_is_no_balls(rig):
+    # Camera 0 alone followed something along its rays; camera 1 showed its background alone
+    # about the tracker's points. A path fitted through those points would have been seen by
+    # camera 1: no ball's. The ball's own path along the same rays, 0.6 m nearer camera 0
+    # (the depth the physics gives it, not the tracker's prediction), passes elsewhere in
+    # camera 1's frame; two empty discs alone say nothing.
+    from types import SimpleNamespace
+
+    from vision._judge import EMPTY_MIN, Judge
+    from vision._track import EmptyDisc, Track
+
+    goal, cameras = rig
+    rng = np.random.default_rng(2)
+    times = np.arange(20) / FPS
+    path = _flight(times)
+    c0 = cameras[0].centre_m
+    nearer = path - 0.6 * (path - c0) / np.linalg.norm(path - c0, axis=1)[:, None]
+
+    def track_with(n_empty):
+        track = Track(1)
+        for i, (t, p) in enumerate(zip(times, path, strict=True)):
+            blobs = {0: _blob(cameras[0], p, rng)}
+            u, v = project(cameras[1], p[None])[0]
+            empty = (EmptyDisc(1, t, float(u), float(v), 12.0),) if i >= 20 - n_empty else ()
+            track.append(Observation(t, i, blobs, {0: t},
+                                     Point3(t, p, 0.01**2 * np.eye(3), (0,)), empty=empty))
+        return track
+
+    judge = SimpleNamespace(cameras=cameras)
+    for fitted, n_empty, through in ((path, 10, True), (nearer, 10, False),
+                                     (path, EMPTY_MIN - 1, False), (path, EMPTY_MIN, True)):
+        fit = SimpleNamespace(path_t_s=times, path_m=fitted, segment=0)
+        assert Judge._through_empty(judge, track_with(n_empty), fit) is through

@@ -77,6 +77,9 @@ LIT_REFIT_RADIUS_SIGMA_PX = 0.25
 # white line and a shadow in its blob: 8 of 13), which main's fit from the centroid alone
 # does not take either (benchmarks/README.md, "A partly hidden ball's arc").
 HIDDEN_ARC_SHARE = 0.75
+# How many pixels, as a share of the ball's area, may differ from the background where the
+# ball could be and nothing is (`BallDetector.shows_background`): compression noise and grain.
+BACKGROUND_SHARE = 0.08
 
 
 @dataclass
@@ -350,6 +353,49 @@ class BallDetector:
                         self.threshold)
         self._gain_key, self._gain = key, gain
         return gain
+
+    def shows_background(self, frame: Frame, u: float, v: float, ball_radius_px: float,
+                         reach_px: float = 0.0) -> bool:
+        """Whether the ball, of the given radius with its centre anywhere within ``reach_px``
+        of a point, would show there and nothing does: no more of the disc about the point
+        that it could cover differs from the background (in brightness or colour) than
+        ``BACKGROUND_SHARE`` of the ball's own area.
+
+        False where it cannot tell: the disc not wholly inside the image, or a post or the
+        bar over half of it (which may hide a ball behind it).
+
+        Arguments:
+            frame: the frame.
+            u, v: the point, px.
+            ball_radius_px: the ball's radius there, px.
+            reach_px: how far from the point its centre may be, px.
+        """
+        width, height = self.camera.image_size
+        r = max(float(ball_radius_px), 2.0) + max(float(reach_px), 0.0)
+        if not (np.isfinite(u) and np.isfinite(v) and r <= u < width - r and r <= v < height - r):
+            return False
+        x0, y0 = int(u - r) & ~1, int(v - r) & ~1
+        x1, y1 = min((int(u + r) + 3) & ~1, width), min((int(v + r) + 3) & ~1, height)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        disc = (xx + 0.5 - u) ** 2 + (yy + 0.5 - v) ** 2 <= r * r
+        seen = disc & (self.frame_mask[y0:y1, x0:x1] == 0)
+        if seen.sum() < 0.5 * disc.sum():
+            return False
+        # The light here, as :meth:`measure` takes it, from a window of three times the disc
+        # (mostly grass or goal: a ball filling the disc would set the ratio itself).
+        g0, g1 = max(int(u - 3 * r), 0), max(int(v - 3 * r), 0)
+        gain = _gain_of(frame.y[g1:int(v + 3 * r) + 1:3, g0:int(u + 3 * r) + 1:3],
+                        self._bg8[0][g1:int(v + 3 * r) + 1:3, g0:int(u + 3 * r) + 1:3], 30,
+                        self.threshold)
+        y = frame.y[y0:y1, x0:x1]
+        cs = (slice(y0 // 2, y1 // 2), slice(x0 // 2, x1 // 2))
+        by = self._bg8[0][y0:y1, x0:x1]
+        by, bu, bv = _scaled((by, self._bg8[1][cs], self._bg8[2][cs]), gain)
+        chroma = cv2.add(cv2.absdiff(frame.u[cs], bu), cv2.absdiff(frame.v[cs], bv))
+        chroma = cv2.resize(chroma, (x1 - x0, y1 - y0), interpolation=cv2.INTER_NEAREST)
+        changed = (cv2.absdiff(y, by) > self.threshold) | (chroma > self.chroma_threshold)
+        area = math.pi * max(float(ball_radius_px), 2.0) ** 2
+        return bool(np.count_nonzero(changed[seen]) < BACKGROUND_SHARE * area)
 
     def _visible_edges(self, frame: Frame, contour: np.ndarray, gx0: int, gy0: int,
                        x0: int, y0: int, t_y: float, t_c: float, gain: float = 1.0):

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _linalg
 from ._calibration import Calibration
+from ._camera import project
 from ._contact import deepest_at_contact
 from ._crossing import (
     LONE_DEPTH_SCALES,
@@ -131,6 +132,12 @@ MOUTH_DOUBT = ("in the goal, but where it crossed the line is not known well eno
 UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line between the posts "
                 "and under the bar: how it got there (over the line, or round the frame) was "
                 "not seen")
+EMPTY_PATH = ("in the goal, but another camera saw nothing where the fitted path puts the "
+              "ball (another object taken for it, or two objects' rays that happened to meet)")
+# How many instants at which another camera showed its background alone where a goal's fitted
+# path put the ball make that path no ball's (`Judge._through_empty`): one may be a blur the
+# test misses; mp4g wide-502's ghost path ran through 20 or more.
+EMPTY_MIN = 3
 
 
 def _sigmas(sigma) -> tuple[float, float]:
@@ -520,10 +527,17 @@ class Judge:
         """Why a goal ``decision`` on ``fit`` is not certain after all (its reason for
         ``uncertain``), or None.
 
-        Deep in the goal, but no segment of the track seen crossing the line through the
-        mouth, nor the crossing seen at a contact (:meth:`_entered_between`): how it got in
-        (over the line, round the frame, or another object taken for the ball) was not seen.
-        Or its crossing may have been outside the mouth (:meth:`_inside_mouth`)."""
+        The fitted path (or that of the segment whose crossing is reported) runs where
+        another camera saw nothing (:meth:`_through_empty`). Or deep in the goal, but no
+        segment of the track seen crossing the line through the mouth, nor the crossing seen
+        at a contact (:meth:`_entered_between`): how it got in (over the line, round the
+        frame, or another object taken for the ball) was not seen. Or its crossing may have
+        been outside the mouth (:meth:`_inside_mouth`)."""
+        crossed = decision.extra.get("crossing_segment")
+        state = self.states.get(track.id)
+        crossing_fit = None if crossed is None or state is None else state.fits.get(crossed)
+        if any(self._through_empty(track, f) for f in (fit, crossing_fit) if f is not None):
+            return EMPTY_PATH
         if decision.extra.get("crossing_observed") is False:
             return None if self._entered_between(track, fit.segment, decision) else UNSEEN_ENTRY
         sigma = decision.extra.get("crossing_sigma_m")
@@ -531,6 +545,29 @@ class Judge:
             return None
         return (None if self._inside_mouth(decision.x_m, decision.z_m, *_sigmas(sigma))
                 else MOUTH_DOUBT)
+
+    def _through_empty(self, track: Track, fit: SegmentFit) -> bool:
+        """Whether the fitted path of ``fit`` puts the ball, at ``EMPTY_MIN`` instants or
+        more, where another camera showed its background alone (the empty discs the tracker
+        found about a lone camera's points, :class:`~vision._track.EmptyDisc`): that camera
+        would have seen the ball there. A path fitted to one camera's images of another
+        object, or to two objects' rays that happened to meet, goes where the ball is not;
+        the ball's own path, placed along the lone camera's rays by the physics where the
+        tracker's prediction put them wrongly, passes elsewhere."""
+        if fit.path_t_s is None or not 0 <= fit.segment < len(track.segments):
+            return False
+        t0, t1 = float(fit.path_t_s[0]), float(fit.path_t_s[-1])
+        hits = 0
+        for obs in track.segment_points(fit.segment):
+            for disc in obs.empty:
+                if not t0 <= disc.t_s <= t1:
+                    continue
+                p = np.array([np.interp(disc.t_s, fit.path_t_s, fit.path_m[:, i])
+                              for i in range(3)])
+                u, v = project(self.cameras[disc.camera], p[None])[0]
+                if math.hypot(u - disc.u_px, v - disc.v_px) <= disc.reach_px:
+                    hits += 1
+        return hits >= EMPTY_MIN
 
     def _inside_mouth(self, x_m: float, z_m: float, sigma_x_m: float,
                       sigma_z_m: float) -> bool:

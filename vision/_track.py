@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -135,6 +136,21 @@ class Observation:
     # where the tracker placed the point from its prediction in a segment after a contact
     # two cameras placed (see Track.kinematics; None elsewhere).
     ray: Point3 | None = None
+    # Where other cameras showed their background alone about this point (a lone camera's,
+    # its depth the prediction's): see :class:`EmptyDisc`.
+    empty: tuple[EmptyDisc, ...] = ()
+
+
+class EmptyDisc(NamedTuple):
+    """A part of one camera's frame that showed its background alone where the ball would
+    have been (:meth:`BallDetector.shows_background`): no ball centre was within
+    ``reach_px`` of ``(u_px, v_px)`` in that camera's frame at ``t_s``."""
+
+    camera: int
+    t_s: float
+    u_px: float
+    v_px: float
+    reach_px: float
 
 
 @dataclass
@@ -695,13 +711,21 @@ class Tracker:
                 continue
             blobs[k] = blob
             times[k] = frame.t_s
+        prior = (p_pred, cov_pred + 0.05**2 * np.eye(3))
+        lone, empty = None, ()
+        if len(blobs) == 1 and sum(f is not None for f in frames) > 1:
+            # One camera's point, its depth the prediction's: does another camera show its
+            # background alone where it would be?
+            lone = self._point(blobs, t, prior, shifts, shift_sigma)
+            empty = () if lone is None else self._empty_discs(frames, blobs, lone, shifts)
         reacquired = False
         if (len(blobs) == 1 and len(self.cameras) > 1
-                and self._due(frames, self._reacquire_pending)
+                and (empty or self._due(frames, self._reacquire_pending))
                 and sum(f is not None for f in frames) > 1):
             # One camera sees the ball where the track says: the others may see it elsewhere
-            # (the track's depth from one camera can be wrong). Their candidates whose rays
-            # meet this one's give the point; a track that was off starts a new segment.
+            # (the track's depth from one camera can be wrong; at once where another shows
+            # nothing where the depth puts it). Their candidates whose rays meet this one's
+            # give the point; a track that was off starts a new segment.
             found = self._reacquire(frames, blobs, t, shifts, shift_sigma)
             if found is not None:
                 blobs, times = found
@@ -719,11 +743,14 @@ class Tracker:
                 blobs, times = {keep: blobs[keep]}, {keep: times[keep]}
         if len(blobs) == 2:
             point = pair  # (the pair's triangulation, done once)
+        elif lone is not None and not reacquired and lone.cameras == tuple(blobs):
+            point = lone  # (done above)
         else:
             # The prediction stands in for a lone camera's depth, loosely (a contact may have
             # changed the motion since).
-            point = self._point(blobs, t, (p_pred, cov_pred + 0.05**2 * np.eye(3)), shifts,
-                                shift_sigma)
+            point = self._point(blobs, t, prior, shifts, shift_sigma)
+            empty = (self._empty_discs(frames, blobs, point, shifts)
+                     if point is not None and len(blobs) == 1 else ())
         if point is None or not self._plausible(point):
             self._miss(track, result)
             return
@@ -738,7 +765,13 @@ class Tracker:
         innovation = point.position_m - p_pred
         s = cov_pred + point.covariance + (0.003**2) * np.eye(3)
         chi2 = float(innovation @ solve(s, innovation))
-        obs = Observation(t, frame_no, blobs, times, point)
+        # Where another camera showed nothing about a lone camera's point (and none of its
+        # candidates' rays met this one's): the point is off along the ray (its depth the
+        # prediction's), or not the ball (a ghost: one camera's other object carried on by
+        # the prediction, mp4g wide-502). Kept, with the discs, for the judge: a fitted path
+        # through them is no ball's (`Judge._goal_doubt`).
+        obs = Observation(t, frame_no, blobs, times, point,
+                          empty=empty if len(blobs) == 1 else ())
         if len(blobs) == 1 and track.segments[-1].contact is not None:
             (k_lone,) = blobs
             obs.ray = ray_only(self.cameras[k_lone], obs)
@@ -789,6 +822,34 @@ class Tracker:
                     (k_lone,) = o.blobs
                     o.ray = ray_only(self.cameras[k_lone], o)
         result.closed_segment = before
+
+    def _empty_discs(self, frames, blobs: dict[int, Blob], point: Point3,
+                     shifts: dict[int, np.ndarray]) -> tuple[EmptyDisc, ...]:
+        """The discs of the cameras other than those of ``blobs`` that show nothing but their
+        background where ``point`` would be in their frames: the ball anywhere within twice
+        the point's error there, inside the image and not behind the goal frame
+        (:meth:`BallDetector.shows_background`). Where that error reaches beyond four radii
+        a camera says nothing (a wider disc is likelier to hold something else and say
+        nothing anyway)."""
+        spread = math.sqrt(max(float(np.trace(point.covariance)), 0.0))
+        out = []
+        for k, frame in enumerate(frames):
+            if frame is None or k in blobs:
+                continue
+            cam = self.cameras[k]
+            # (Where the ball was at that camera's own frame time.)
+            p = point.position_m - shifts[k] if k in shifts else point.position_m
+            depth = float(p @ cam.R[2] + cam.tvec[2])
+            if depth <= 0.2:
+                continue
+            rad = cam.focal_px * self.goal.ball_radius_m / depth
+            reach = 2.0 * spread * cam.focal_px / depth
+            if reach > 4.0 * rad:
+                continue
+            u, v = (float(c) for c in project(cam, p[None])[0])
+            if self.detectors[k].shows_background(frame, u, v, rad, reach):
+                out.append(EmptyDisc(k, frame.t_s, u, v, reach))
+        return tuple(out)
 
     def _contact(self, track: Track) -> tuple | None:
         """The contact that began the track's latest segment, from the segment before where
@@ -1057,7 +1118,8 @@ class Tracker:
         result.lost, result.closed_segment = False, None  # the old track is decided as finished
         track = self._new_track()
         for obs in old.segment_points(limit=12):
-            track.append(Observation(obs.t_s, obs.frame, obs.blobs, obs.frame_times, obs.point))
+            track.append(Observation(obs.t_s, obs.frame, obs.blobs, obs.frame_times, obs.point,
+                                     empty=obs.empty))
         track.confirmed = True
         track.continues = old.id
         self.ball = track
