@@ -77,9 +77,15 @@ LIT_REFIT_RADIUS_SIGMA_PX = 0.25
 # white line and a shadow in its blob: 8 of 13), which main's fit from the centroid alone
 # does not take either (benchmarks/README.md, "A partly hidden ball's arc").
 HIDDEN_ARC_SHARE = 0.75
-# How many pixels, as a share of the ball's area, may differ from the background where the
-# ball could be and nothing is (`BallDetector.shows_background`): compression noise and grain.
+# How many pixels, as a share of the ball's area, may differ from the background by more than
+# EMPTY_THRESHOLD_SHARE of the detector's thresholds where the ball could be and nothing is
+# (`BallDetector.shows_background`): compression noise and grain. Measured on the recompressed
+# 2cam-240 clips (benchmarks/README.md, "Another camera's empty view"): a ball faded by
+# compression below the detector's thresholds reads 0.54-1.3 of its area over half of them
+# (crf34 shot-2002), over the whole thresholds 0-0.07; a ghost track's projections into the
+# camera that did not see it read 0-0.03 over half (mp4g wide-502, 24 of 29 instants).
 BACKGROUND_SHARE = 0.08
+EMPTY_THRESHOLD_SHARE = 0.5
 
 
 @dataclass
@@ -393,7 +399,10 @@ class BallDetector:
         by, bu, bv = _scaled((by, self._bg8[1][cs], self._bg8[2][cs]), gain)
         chroma = cv2.add(cv2.absdiff(frame.u[cs], bu), cv2.absdiff(frame.v[cs], bv))
         chroma = cv2.resize(chroma, (x1 - x0, y1 - y0), interpolation=cv2.INTER_NEAREST)
-        changed = (cv2.absdiff(y, by) > self.threshold) | (chroma > self.chroma_threshold)
+        # (Half the detector's thresholds: a ball that compression has faded into the grass
+        # below them still shows, crf34 shot-2002.)
+        changed = ((cv2.absdiff(y, by) > EMPTY_THRESHOLD_SHARE * self.threshold)
+                   | (chroma > EMPTY_THRESHOLD_SHARE * self.chroma_threshold))
         area = math.pi * max(float(ball_radius_px), 2.0) ** 2
         return bool(np.count_nonzero(changed[seen]) < BACKGROUND_SHARE * area)
 
