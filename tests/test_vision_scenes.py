@@ -409,6 +409,9 @@ def test_a_disc_showing_the_background_alone_is_told_from_any_ball_in_it():
     assert not det.shows_background(frame(with_ball((220, 220, 220))), cx, cy, r)
     # A streak: the ball 80 px across the exposure, a fifth of it over each pixel.
     assert not det.shows_background(frame(with_ball((220, 220, 220), 0.2, 80.0)), cx, cy, r)
+    # Faded by compression into the grass, 10 grey levels over it (under the detector's
+    # threshold of 12): still something.
+    assert not det.shows_background(frame(with_ball((220, 220, 220), 0.08)), cx, cy, r)
     # Of the grass's luma but red: its colour tells it.
     b, g, _ = bg[170, 300]
     y_grass = float(np.dot(bg[170, 300], (0.114, 0.587, 0.299)))  # BT.601, as OpenCV's BGR2YUV
