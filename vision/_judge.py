@@ -132,8 +132,8 @@ MOUTH_DOUBT = ("in the goal, but where it crossed the line is not known well eno
 UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line between the posts "
                 "and under the bar: how it got there (over the line, or round the frame) was "
                 "not seen")
-EMPTY_PATH = ("in the goal, but another camera saw nothing where the fitted path puts the "
-              "ball (another object taken for it, or two objects' rays that happened to meet)")
+EMPTY_PATH = ("another camera saw nothing where the fitted path puts the ball (another object "
+              "taken for it, or two objects' rays that happened to meet)")
 # How many instants at which another camera showed its background alone where a goal's fitted
 # path put the ball make that path no ball's (`Judge._through_empty`): one may be a blur the
 # test misses; mp4g wide-502's ghost path ran through 20 or more.
@@ -887,6 +887,10 @@ class Judge:
             elif v is Verdict.NO_GOAL and open_play:
                 v = Verdict.UNCERTAIN
                 reason = "the stream ended with the ball still on its way to the goal"
+            elif v is Verdict.NO_GOAL and self._through_empty(track, fit):
+                # (As for a goal: the path is not the ball's, and where the ball went is not
+                # known.)
+                v, reason = Verdict.UNCERTAIN, EMPTY_PATH
             elif v is Verdict.NO_GOAL:
                 # No goal needs every segment certainly short, not only the deepest: a
                 # segment whose margin is less certain may have been over (a ball at rest
