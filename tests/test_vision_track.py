@@ -645,8 +645,15 @@ def test_a_fitted_path_through_another_cameras_empty_discs_is_no_balls(rig):
                                      Point3(t, p, 0.01**2 * np.eye(3), (0,)), empty=empty))
         return track
 
-    judge = SimpleNamespace(cameras=cameras)
+    from vision._judge import EMPTY_PATH
+
+    judge = SimpleNamespace(cameras=cameras, states={})
+    judge._through_empty = lambda track, fit: Judge._through_empty(judge, track, fit)
     for fitted, n_empty, through in ((path, 10, True), (nearer, 10, False),
                                      (path, EMPTY_MIN - 1, False), (path, EMPTY_MIN, True)):
         fit = SimpleNamespace(path_t_s=times, path_m=fitted, segment=0)
-        assert Judge._through_empty(judge, track_with(n_empty), fit) is through
+        track = track_with(n_empty)
+        assert Judge._through_empty(judge, track, fit) is through
+        # A goal on such a path is in doubt, for that reason.
+        doubt = Judge._goal_doubt(judge, track, fit, SimpleNamespace(extra={}))
+        assert doubt == (EMPTY_PATH if through else None)
