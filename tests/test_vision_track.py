@@ -657,3 +657,34 @@ def test_a_fitted_path_through_another_cameras_empty_discs_is_no_balls(rig):
         # A goal on such a path is in doubt, for that reason.
         doubt = Judge._goal_doubt(judge, track, fit, SimpleNamespace(extra={}))
         assert doubt == (EMPTY_PATH if through else None)
+
+
+def test_a_segment_carried_level_through_the_goal_is_no_balls_flight(rig):
+    # Two cameras' points of something moving across the goal behind the line: level at
+    # 1.6 m and 3 m/s (a round object carried there), it is no ball's flight; falling
+    # freely the same way it is; at rest (in the net's bulge), or seen for 50 ms, it says
+    # nothing.
+    from types import SimpleNamespace
+
+    from vision._judge import Judge
+    from vision._track import Track
+
+    goal, cameras = rig
+    rng = np.random.default_rng(12)
+
+    def carried(accel_z, speed_mps=3.0, duration_s=0.2):
+        t = np.arange(int(duration_s * FPS)) / FPS
+        track = Track(1)
+        for i, ti in enumerate(t):
+            p = np.array([-1.5 + speed_mps * ti, 0.6, 1.6 + 0.5 * accel_z * ti * ti])
+            p = p + rng.normal(0.0, 0.004, 3)
+            blobs = {k: _blob(cam, p, rng) for k, cam in enumerate(cameras)}
+            track.append(Observation(ti, i, blobs, dict.fromkeys(blobs, ti),
+                                     Point3(ti, p, 0.004**2 * np.eye(3), (0, 1))))
+        return Judge._carried(SimpleNamespace(goal=goal), track, 0)
+
+    assert carried(0.0)
+    assert not carried(-9.81)
+    assert not carried(-9.81 + 4.0)  # drag and lift
+    assert not carried(0.0, speed_mps=0.0)
+    assert not carried(0.0, duration_s=0.05)

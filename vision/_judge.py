@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from kickopt._presets import GRAVITY_MPS2
+
 from . import _linalg
 from ._calibration import Calibration
 from ._camera import project
@@ -50,11 +52,13 @@ from ._detect import BallDetector
 from ._frame_check import FRAME_EDGE_RATIO_RIG, frame_edge_ratio, frame_mismatch
 from ._goal import GoalFrame
 from ._track import (
+    FALL_SIGMAS,
     MAX_SPEED_MPS,
     RAY_WINDOW,
     Track,
     Tracker,
     kinematic_fit,
+    kinematic_fit_free,
     on_the_ground,
 )
 from ._video import Frame, instant_rate
@@ -134,6 +138,10 @@ UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line bet
                 "not seen")
 EMPTY_PATH = ("another camera saw nothing where the fitted path puts the ball (another object "
               "taken for it, or two objects' rays that happened to meet)")
+# How far a ball's vertical acceleration in flight is from gravity's at most, m/s^2: drag
+# (about 10 m/s^2 at 30 m/s, along the motion: a ball in the goal moves mostly across) and
+# lift's vertical parts. A sphere carried level (az 0) is 9.8 from it.
+CARRIED_AZ_MPS2 = 6.0
 # How many instants at which another camera showed its background alone where a goal's fitted
 # path put the ball make that path no ball's (`Judge._through_empty`): one may be a blur the
 # test misses; mp4g wide-502's ghost path ran through 20 or more.
@@ -798,13 +806,36 @@ class Judge:
     def _decides(self, track: Track, fit: SegmentFit) -> bool:
         # A segment that cannot be the ball of the segment after it, seen by fewer cameras
         # than that one: another object (a head, a hand, a second ball) that the track
-        # followed before it found the ball; its fit decides nothing about the play.
+        # followed before it found the ball; its fit decides nothing about the play. Nor
+        # does a segment that began behind the line and moves through the air without
+        # falling (an object carried there, taken for the ball when it was lost).
         k = fit.segment
+        if started_inside(fit) and self._carried(track, k):
+            return False
         if k + 1 >= len(track.segments) or self._joins_next(track, k):
             return True
         cams = {c for o in track.segment_points(k) for c in o.blobs}
         cams_next = {c for o in track.segment_points(k + 1) for c in o.blobs}
         return len(cams) >= len(cams_next)
+
+    def _carried(self, track: Track, index: int) -> bool:
+        """Whether a segment's points placed by two cameras or more are an object carried
+        through the air, not a ball's flight: moving (at 1 m/s or more, over 0.15 m or more),
+        above the ground, over a tenth of a second or more, and its vertical acceleration
+        told from gravity's by more than a ball's drag and lift give (``CARRIED_AZ_MPS2``)
+        and by FALL_SIGMAS of its error (:func:`~vision._track.kinematic_fit_free`, as
+        :meth:`Tracker._is_ball` tells a candidate)."""
+        r = self.goal.ball_radius_m
+        pts = [o.point for o in track.segment_points(index)
+               if len(o.blobs) >= 2 and o.point.position_m[2] > r + 0.05][-40:]
+        if len(pts) < 5 or pts[-1].t_s - pts[0].t_s < 0.1:
+            return False
+        moved = float(np.linalg.norm(pts[-1].position_m - pts[0].position_m))
+        if moved < 0.15 or moved / (pts[-1].t_s - pts[0].t_s) < 1.0:
+            return False
+        az, sigma_az = kinematic_fit_free(pts)
+        return sigma_az < 3.0 and abs(az + GRAVITY_MPS2) > max(CARRIED_AZ_MPS2,
+                                                               FALL_SIGMAS * sigma_az)
 
     def _heading_in(self, track: Track) -> bool:
         # Still flying or rolling towards the goal, within reach of it.
