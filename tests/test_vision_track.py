@@ -661,9 +661,9 @@ def test_a_fitted_path_through_another_cameras_empty_discs_is_no_balls(rig):
 
 def test_a_segment_carried_level_through_the_goal_is_no_balls_flight(rig):
     # Two cameras' points of something moving across the goal behind the line: level at
-    # 1.6 m and 3 m/s (a round object carried there), it is no ball's flight; falling
-    # freely the same way it is; at rest (in the net's bulge), or seen for 50 ms, it says
-    # nothing.
+    # 1.6 m and 3 m/s (a round object carried there), it is no ball's flight, nor falling
+    # slower than the air can hold a ball up at its speed; falling freely (or faster: a
+    # bounce in it) it is; at rest (in the net's bulge), or seen for 50 ms, it says nothing.
     from types import SimpleNamespace
 
     from vision._judge import Judge
@@ -685,6 +685,10 @@ def test_a_segment_carried_level_through_the_goal_is_no_balls_flight(rig):
 
     assert carried(0.0)
     assert not carried(-9.81)
-    assert not carried(-9.81 + 4.0)  # drag and lift
+    # Lift of 4 m/s^2: a ball's at 20 m/s (backspin), no ball's at 3 m/s (at most 0.2).
+    assert not carried(-9.81 + 4.0, speed_mps=20.0)
+    assert carried(-9.81 + 4.0)
+    assert not carried(-40.0)  # faster than gravity: a ball's path with a bounce in it
+    assert carried(3.0)  # carried upwards
     assert not carried(0.0, speed_mps=0.0)
     assert not carried(0.0, duration_s=0.05)

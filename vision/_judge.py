@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kickopt._presets import GRAVITY_MPS2
+from kickopt._presets import AIR_DENSITY_KGPM3, GRAVITY_MPS2, get_preset
 
 from . import _linalg
 from ._calibration import Calibration
@@ -138,10 +138,14 @@ UNSEEN_ENTRY = ("in the goal, but no part of its path seen crossing the line bet
                 "not seen")
 EMPTY_PATH = ("another camera saw nothing where the fitted path puts the ball (another object "
               "taken for it, or two objects' rays that happened to meet)")
-# How far a ball's vertical acceleration in flight is from gravity's at most, m/s^2: drag
-# (about 10 m/s^2 at 30 m/s, along the motion: a ball in the goal moves mostly across) and
-# lift's vertical parts. A sphere carried level (az 0) is 9.8 from it.
-CARRIED_AZ_MPS2 = 6.0
+# The most lift and drag coefficients a ball's flight has (`Judge._carried`): the saturating
+# lift law's ceiling (kickopt SaturatingLift, c_max = 0.375: Asai et al. 2007, Goff & Carré
+# 2010) and the subcritical drag of Goff & Carré (2010) eq. 3 (0.155 + 0.346).
+MAX_LIFT_COEFFICIENT = 0.375
+MAX_DRAG_COEFFICIENT = 0.501
+# What a constant acceleration over a tenth of a second or more leaves out of a ball's
+# flight (the air's force changes with the speed along the path), m/s^2.
+CARRIED_SLACK_MPS2 = 1.0
 # How many instants at which another camera showed its background alone where a goal's fitted
 # path put the ball make that path no ball's (`Judge._through_empty`): one may be a blur the
 # test misses; mp4g wide-502's ghost path ran through 20 or more.
@@ -821,10 +825,12 @@ class Judge:
     def _carried(self, track: Track, index: int) -> bool:
         """Whether a segment's points placed by two cameras or more are an object carried
         through the air, not a ball's flight: moving (at 1 m/s or more, over 0.15 m or more),
-        above the ground, over a tenth of a second or more, and its vertical acceleration
-        told from gravity's by more than a ball's drag and lift give (``CARRIED_AZ_MPS2``)
-        and by FALL_SIGMAS of its error (:func:`~vision._track.kinematic_fit_free`, as
-        :meth:`Tracker._is_ball` tells a candidate)."""
+        above the ground, over a tenth of a second or more, and not falling: its vertical
+        acceleration above gravity's by more than the most lift and drag give a ball at its
+        speed (``MAX_LIFT_COEFFICIENT``, ``MAX_DRAG_COEFFICIENT``: a ball carried at 3 m/s
+        falls at 9.6 m/s^2 or more, one at 20 m/s may not fall at all), by FALL_SIGMAS of
+        its error (:func:`~vision._track.kinematic_fit_free`, as :meth:`Tracker._is_ball`
+        tells a candidate)."""
         r = self.goal.ball_radius_m
         pts = [o.point for o in track.segment_points(index)
                if len(o.blobs) >= 2 and o.point.position_m[2] > r + 0.05][-40:]
@@ -834,8 +840,19 @@ class Judge:
         if moved < 0.15 or moved / (pts[-1].t_s - pts[0].t_s) < 1.0:
             return False
         az, sigma_az = kinematic_fit_free(pts)
-        return sigma_az < 3.0 and abs(az + GRAVITY_MPS2) > max(CARRIED_AZ_MPS2,
-                                                               FALL_SIGMAS * sigma_az)
+        kin = kinematic_fit(pts, r)
+        v = kin.velocity_mps
+        sigma_v = math.sqrt(max(float(np.trace(kin.covariance[3:6, 3:6])), 0.0))
+        speed = float(np.linalg.norm(v)) + FALL_SIGMAS * sigma_v
+        ball = get_preset(self.goal.preset).ball
+        k = AIR_DENSITY_KGPM3 * ball.area_m2 / (2.0 * ball.mass_kg)
+        # Lift, whichever way the spin turns it, and drag's upward part on a falling ball.
+        up = k * speed * (MAX_LIFT_COEFFICIENT * speed
+                          + MAX_DRAG_COEFFICIENT * max(-float(v[2]), 0.0))
+        # (Not falling: certainly above gravity's by more than that. A path that drops
+        # faster than gravity is a ball's with a bounce in it, crf34 bar-501.)
+        return (sigma_az < 3.0 and az - FALL_SIGMAS * sigma_az
+                > -GRAVITY_MPS2 + up + CARRIED_SLACK_MPS2)
 
     def _heading_in(self, track: Track) -> bool:
         # Still flying or rolling towards the goal, within reach of it.
