@@ -730,6 +730,7 @@ class Tracker:
             if found is not None:
                 blobs, times = found
                 reacquired = True
+                empty = ()  # (the lone point's, no longer the observation's)
         pair = None
         if len(blobs) == 2:
             pair = triangulate_blobs(self.cameras, blobs, t, shifts, shift_sigma)
@@ -743,8 +744,8 @@ class Tracker:
                 blobs, times = {keep: blobs[keep]}, {keep: times[keep]}
         if len(blobs) == 2:
             point = pair  # (the pair's triangulation, done once)
-        elif lone is not None and not reacquired and lone.cameras == tuple(blobs):
-            point = lone  # (done above)
+        elif lone is not None and not reacquired:
+            point = lone  # (done above, for the same blob)
         else:
             # The prediction stands in for a lone camera's depth, loosely (a contact may have
             # changed the motion since).
@@ -770,8 +771,7 @@ class Tracker:
         # prediction's), or not the ball (a ghost: one camera's other object carried on by
         # the prediction, mp4g wide-502). Kept, with the discs, for the judge: a fitted path
         # through them is no ball's (`Judge._goal_doubt`).
-        obs = Observation(t, frame_no, blobs, times, point,
-                          empty=empty if len(blobs) == 1 else ())
+        obs = Observation(t, frame_no, blobs, times, point, empty=empty)
         if len(blobs) == 1 and track.segments[-1].contact is not None:
             (k_lone,) = blobs
             obs.ray = ray_only(self.cameras[k_lone], obs)
