@@ -692,3 +692,91 @@ def test_a_segment_carried_level_through_the_goal_is_no_balls_flight(rig):
     assert carried(3.0)  # carried upwards
     assert not carried(0.0, speed_mps=0.0)
     assert not carried(0.0, duration_s=0.05)
+
+
+class _PartMeasured:
+    """A detector that measures, wherever it is asked, the part of the ball it was given (no
+    disc placed by its edge, as where the codec left only the lit cap), its centre's error
+    grown by the part it misses as the detector grows it."""
+
+    ready = True
+
+    def __init__(self, blob):
+        self.blob = blob
+
+    def measure(self, frame, u0, v0, reach_px, expected_radius_px, **kwargs):
+        import dataclasses
+
+        missing = max(0.0, expected_radius_px - self.blob.radius_px)
+        return dataclasses.replace(self.blob, sigma_px=self.blob.sigma_px + 1.5 * missing)
+
+
+def _part(cam, p, share, lift_m=0.0):
+    # A whole-frame search's blob (its error from its own outline: the ball's size is not
+    # known there) of a part ``share`` of the ball's radius, its centre ``lift_m`` high.
+    from vision._camera import pinhole_radius_px
+
+    u, v = project(cam, (p + np.array([0.0, 0.0, lift_m]))[None])[0]
+    r = share * float(pinhole_radius_px(cam, p, RADIUS_M))
+    return Blob(u, v, r, 0.0, 0.0, np.pi * r * r, 0.9, 40.0, False, False, 0.8)
+
+
+def test_parts_of_the_ball_in_both_cameras_whose_rays_meet_are_taken_for_it(rig):
+    # On heavily compressed video both cameras see only the ball's lit cap, 0.35-0.5 of its
+    # radius, which no disc of its size is placed through: no pair passed the size test and
+    # the ball was never followed (a lob over the bar, a roll stopped short, judged nothing).
+    # Where the parts' rays meet within 3 cm they are the ball; where one camera's part is
+    # of something 0.12 m on (its ray misses the other's by 5 cm), or a sliver (a quarter
+    # of the ball's radius, whose centre may be most of a radius off), not; nor where the
+    # rays meet on the ground (a shadow, in every camera), or behind the line (what the net
+    # cuts into parts).
+    from types import SimpleNamespace
+
+    goal, cameras = rig
+    t = 0.05
+    p = np.array([0.6, -4.0, 3.6])
+    frames = [SimpleNamespace(t_s=t, index=12) for _ in cameras]
+
+    def pairs(blobs):
+        tracker = Tracker(cameras, goal, [_PartMeasured(b) for b in blobs])
+        found = tracker._hypotheses([[b] for b in blobs], frames, t)
+        return [q for q, seen, _ in found if set(seen) == {0, 1}]
+
+    (q,) = pairs([_part(cameras[0], p, 0.47, 0.02), _part(cameras[1], p, 0.36, 0.02)])
+    assert np.linalg.norm(q.position_m - p) < 0.04
+    assert pairs([_part(cameras[0], p, 0.47),
+                  _part(cameras[1], p + np.array([0.0, 0.12, 0.0]), 0.36)]) == []
+    assert pairs([_part(cameras[0], p, 0.47), _part(cameras[1], p, 0.25)]) == []
+    shadow = np.array([0.6, -4.0, 0.0])
+    assert pairs([_part(cameras[0], shadow, 0.47), _part(cameras[1], shadow, 0.36)]) == []
+    in_goal = np.array([-0.8, 0.6, 1.5])
+    assert pairs([_part(cameras[0], in_goal, 0.47), _part(cameras[1], in_goal, 0.36)]) == []
+    # (Whole blobs there are pairs: a ball on the ground or in the goal is seen.)
+    for q in (shadow + np.array([0.0, 0.0, RADIUS_M]), in_goal):
+        assert len(pairs([_part(cameras[0], q, 1.0), _part(cameras[1], q, 1.0)])) == 1
+
+
+def test_a_roll_seen_as_parts_of_the_ball_reading_high_is_a_ball_on_the_ground(rig):
+    # A slow roll on heavily compressed video: both cameras' blobs are the ball's upper
+    # 0.7 of its radius (the shaded lower side lost), so its points read 3 cm above the
+    # ground, neither on it (within 2 cm) nor flying: it was never taken for a ball. The
+    # part's slack takes it as rolling; the same points from whole-ball blobs are no roll.
+    from vision._track import Track
+
+    goal, cameras = rig
+    tracker = Tracker(cameras, goal, [None, None])
+    times = np.arange(24) / 60.0
+    centres = np.array([-0.9, -2.4, RADIUS_M]) + np.array([-0.2, 1.2, 0.0]) * times[:, None]
+    for share, taken in ((0.7, True), (1.0, False)):
+        rng = np.random.default_rng(4)
+        track = Track(1)
+        grown = []
+        for t, c in zip(times, centres, strict=True):
+            blobs = {k: _part(cam, c, share, 0.03) for k, cam in enumerate(cameras)}
+            for b in blobs.values():
+                b.u += rng.normal(0.0, 0.3)
+                b.v += rng.normal(0.0, 0.3)
+            track.append(Observation(t, 0, blobs, dict.fromkeys(blobs, t),
+                                     triangulate_blobs(cameras, blobs, t)))
+            grown.append(tracker._is_ball(track))
+        assert any(grown) is taken

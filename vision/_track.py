@@ -78,6 +78,24 @@ LONE_CORRECTION_RAYS = 48
 # The smallest part of the ball (its blob's radius over the expected one) that is taken for
 # it where a disc of the expected radius runs through the part's visible edge.
 EDGE_FIT_MIN_RATIO = 0.2
+# Two cameras' parts of a ball whose rays meet this closely (m) are taken for it even where
+# no disc runs through a part's edge: on heavily compressed video the codec leaves of a
+# ball only its lit cap, 0.3-0.5 of its radius, in both cameras, and so no pair passed the
+# size test and the ball was never followed (crf34 lob-501, bar-502 and stopped-700: their
+# rays met within 1-4 mm; benchmarks/README.md, "Parts of the ball in both cameras"). Two
+# unrelated blobs' rays meet that closely only by chance, and a track must still move like
+# a kicked ball before it is confirmed. (The gate `_hypotheses` puts on every pair, at its
+# floor: a part's centre error, grown by what it misses, would loosen that gate to decimetres.)
+PARTS_RAY_GAP_M = 0.03
+# The smallest such part, as a share of the ball's radius: a sliver's centre may be most of
+# a radius off (2cam-240 shot-1601: camera 1's part of 0.23 off by 7.5 px of 11.3, its
+# pair 94 mm from the ball, moved the goal's crossing by 31 mm; the crf34 parts that matter
+# are 0.3-0.5).
+PARTS_MIN_RATIO = 0.3
+# A whole ball's blob reads this share of its radius or more (the threshold eats its blurred
+# rim: 0.89 median on the 2cam-240 plan, _fit.WHOLE_BLOB_RATIO); the centre of a blob that
+# reads less lies within the rest of the radius of the ball's.
+PART_SLACK_RATIO = 0.9
 # The fastest a kicked ball spins, rad/s: about 10 rev/s on curled kicks (Asai et al. 2007).
 MAX_SPIN_RADPS = 2.0 * math.pi * 10.0
 # A ball's bounce off the ground. Its speed along the ground: with no spin, a hollow sphere
@@ -257,15 +275,23 @@ def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = N
     return Kinematics(t_ref, theta[:3], theta[3:6], theta[6:], covariance, on_ground)
 
 
-def on_the_ground(pos: np.ndarray, cov: np.ndarray, radius_m: float) -> bool:
+def on_the_ground(pos: np.ndarray, cov: np.ndarray, radius_m: float,
+                  slack_m: float = 0.0) -> bool:
     """Whether points are of a ball on the ground: their heights scatter about the radius
-    within their errors (a robust test: the median and most of them)."""
+    within their errors (a robust test: the median and most of them).
+
+    Arguments:
+        pos, cov: ``(N, 3)`` points and ``(N, 3, 3)`` their covariances, m.
+        radius_m: the ball's radius, m.
+        slack_m: how far the points may read above or below the radius besides their errors
+            (the centres of blobs that are parts of the ball), m.
+    """
     if len(pos) < 3:
         return False
     dz = pos[:, 2] - radius_m
     sz = np.sqrt(np.maximum(cov[:, 2, 2], 1e-8))
-    close = np.abs(dz) < np.maximum(3.0 * sz, 0.03)
-    return bool(abs(_median(dz)) < max(_median(sz), 0.015) * 1.5
+    close = np.abs(dz) < np.maximum(3.0 * sz, 0.03) + slack_m
+    return bool(abs(_median(dz)) < max(_median(sz), 0.015) * 1.5 + slack_m
                 and close.mean() >= 0.8 and float(np.max(dz)) < 0.25)
 
 
@@ -1316,6 +1342,7 @@ class Tracker:
         if point.ray_gap_m > 2.0 * self.goal.ball_radius_m + 4.0 * point.ray_sigma_m:
             return None
         out = dict(blobs)
+        parts = False
         for k, blob in blobs.items():
             expected = self._expected_radius(self.cameras[k], point.position_m)
             if blob.radius_px / expected >= 0.6:
@@ -1326,14 +1353,38 @@ class Tracker:
             reach = 1.5 * expected + blob.length_px + 3.0
             again = self.detectors[k].measure(frames[k], float(uv[0]), float(uv[1]), reach,
                                               expected, precise=True)
-            if again is None or not again.edge_fit:
+            if again is None:
                 return None
+            if not again.edge_fit:
+                # A part whose edge places no disc: kept only where the rays meet closely.
+                if again.radius_px / expected <= PARTS_MIN_RATIO:
+                    return None
+                parts = True
             out[k] = again
         spread = {k: 0.25 * MAX_SPEED_MPS * abs(frames[k].t_s - t) for k in out}
         point = triangulate_blobs(self.cameras, out, t, None, spread)
-        if point is None or not self._plausible(point) or not self._size_ok(out, point):
+        if point is None or not self._plausible(point):
+            return None
+        if parts:
+            if point.ray_gap_m > PARTS_RAY_GAP_M or not self._parts_ok(out, point):
+                return None
+        elif not self._size_ok(out, point):
             return None
         return out, point
+
+    def _parts_ok(self, blobs, point) -> bool:
+        # Each blob a part of the ball the point puts there: no larger than the ball, no
+        # smaller than EDGE_FIT_MIN_RATIO of it. The point no lower than a ball's centre seen
+        # that way can read: a part's centre lies within the rest of the radius of the
+        # ball's (a shadow on the grass, whose rays meet on the ground in every camera, lies
+        # a radius below: woodwork bar-523). And before the line: behind it the net cuts
+        # whatever is there into parts (a round object moving in the goal, futsal bar-502),
+        # and a ball on its way to the goal is followed from the field.
+        ratios = [blob.radius_px / self._expected_radius(self.cameras[k], point.position_m)
+                  for k, blob in blobs.items()]
+        x, y, z = point.position_m
+        return all(PARTS_MIN_RATIO < q < 1.6 for q in ratios) and \
+            float(z) > self.goal.ball_radius_m * min(ratios) and float(y) < 0.0
 
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring): its motion
@@ -1346,7 +1397,19 @@ class Tracker:
         p = np.array([q.position_m for q in pts])
         if np.linalg.norm(p[-1] - p[0]) < 0.15:
             return False  # not moving: a ghost, a second ball at rest
-        kin = kinematic_fit(pts[-20:], self.goal.ball_radius_m)
+        # A roll seen as parts of the ball (its shaded lower side lost to compression, in
+        # every camera) reads up to the part missed above the ground: without that slack it
+        # is neither on the ground nor flying (crf34 stopped-700: 2-3 cm high, blobs 0.6-0.8
+        # of the ball; benchmarks/README.md, "Parts of the ball in both cameras").
+        slack = self.goal.ball_radius_m * _median(np.array(
+            [max(max(0.0, PART_SLACK_RATIO - b.radius_px / self._expected_radius(
+                self.cameras[k], o.point.position_m)) for k, b in o.blobs.items())
+             for o in obs[-20:]]))
+        recent = np.array([q.position_m for q in pts[-20:]])
+        covs = np.array([q.covariance for q in pts[-20:]])
+        kin = kinematic_fit(pts[-20:], self.goal.ball_radius_m,
+                            on_ground=on_the_ground(recent, covs, self.goal.ball_radius_m,
+                                                    slack))
         speed = float(np.linalg.norm(kin.velocity_mps))
         speed_sigma = math.sqrt(max(np.trace(kin.covariance[3:6, 3:6]), 0.0))
         if speed > MAX_SPEED_MPS:
