@@ -1374,7 +1374,7 @@ class Tracker:
 
     def _parts_ok(self, blobs, point) -> bool:
         # Each blob a part of the ball the point puts there: no larger than the ball, no
-        # smaller than EDGE_FIT_MIN_RATIO of it. The point no lower than a ball's centre seen
+        # smaller than PARTS_MIN_RATIO of it. The point no lower than a ball's centre seen
         # that way can read: a part's centre lies within the rest of the radius of the
         # ball's (a shadow on the grass, whose rays meet on the ground in every camera, lies
         # a radius below: woodwork bar-523). And before the line: behind it the net cuts
@@ -1382,9 +1382,9 @@ class Tracker:
         # and a ball on its way to the goal is followed from the field.
         ratios = [blob.radius_px / self._expected_radius(self.cameras[k], point.position_m)
                   for k, blob in blobs.items()]
-        x, y, z = point.position_m
+        y, z = float(point.position_m[1]), float(point.position_m[2])
         return all(PARTS_MIN_RATIO < q < 1.6 for q in ratios) and \
-            float(z) > self.goal.ball_radius_m * min(ratios) and float(y) < 0.0
+            z > self.goal.ball_radius_m * min(ratios) and y < 0.0
 
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring): its motion
