@@ -780,3 +780,48 @@ def test_a_roll_seen_as_parts_of_the_ball_reading_high_is_a_ball_on_the_ground(r
                                      triangulate_blobs(cameras, blobs, t)))
             grown.append(tracker._is_ball(track))
         assert any(grown) is taken
+
+
+def test_rays_that_meet_lower_than_any_balls_centre_are_no_pair(rig):
+    # A roll followed by both cameras; at the next instant camera 0 sees the ball and camera
+    # 1 only a mark on the grass (a shadow) where camera 0's ray through the ball meets the
+    # ground: the two rays meet there exactly, 0.11 m below where the ball's centre can be.
+    # That is no pair: camera 0's blob is kept alone, its depth the roll's, not the mark's.
+    # Nor do two such marks make a candidate where no ball is followed.
+    from types import SimpleNamespace
+
+    from vision._camera import pinhole_radius_px
+    from vision._track import StepResult, Track
+
+    goal, cameras = rig
+    rng = np.random.default_rng(5)
+    times = np.arange(13) / FPS
+    centres = _roll(2.0, 13, y0=-1.0)
+    track = Track(1)
+    for i in range(12):
+        blobs = {k: _blob(cam, centres[i], rng) for k, cam in enumerate(cameras)}
+        track.append(Observation(times[i], i, blobs, dict.fromkeys(blobs, times[i]),
+                                 triangulate_blobs(cameras, blobs, times[i])))
+    track.confirmed = True
+    t, ball = times[12], centres[12]
+    c0 = cameras[0].centre_m
+    mark = c0 + (ball - c0) * (c0[2] / (c0[2] - ball[2]))  # camera 0's ray at z = 0
+    assert abs(mark[2]) < 1e-9 and np.linalg.norm(mark - ball) < 0.45
+
+    def seen(cam, p, radius_at=None):
+        u, v = project(cam, p[None])[0]
+        r = float(pinhole_radius_px(cam, p if radius_at is None else radius_at, RADIUS_M))
+        return Blob(u, v, r, 0.0, 0.0, np.pi * r * r, 1.0, 60.0, False, False, 0.5)
+
+    detectors = [_Measured(seen(cameras[0], ball), False),
+                 _Measured(seen(cameras[1], mark, ball), False)]
+    tracker = Tracker(cameras, goal, detectors)
+    tracker.ball = track
+    frames = [SimpleNamespace(t_s=t, index=12) for _ in cameras]
+    tracker._follow(frames, t, 12, StepResult(t, track))
+    assert track.pending is None and len(track.observations) == 13
+    assert set(track.last.blobs) == {0}
+    assert np.linalg.norm(track.last.point.position_m - ball) < 0.05
+    marks = [[seen(cam, mark)] for cam in cameras]
+    found = Tracker(cameras, goal, [None, None])._hypotheses(marks, frames, t)
+    assert all(len(seen_by) == 1 for _, seen_by, _ in found)

@@ -96,6 +96,11 @@ PARTS_MIN_RATIO = 0.3
 # rim: 0.89 median on the 2cam-240 plan, _fit.WHOLE_BLOB_RATIO); the centre of a blob that
 # reads less lies within the rest of the radius of the ball's.
 PART_SLACK_RATIO = 0.9
+# The lowest a ball's centre reads, as a share of its radius: a ball on the ground reads
+# 0.24 of its radius low at most (its darkest side where it meets the grass: the bright stop
+# 4 cm over, benchmarks/README.md "A ball on the ground reads low"); a bounce compresses it
+# by less. Half its radius leaves room for both; two rays that meet lower meet on the ground.
+LOWEST_CENTRE_RADII = 0.5
 # The fastest a kicked ball spins, rad/s: about 10 rev/s on curled kicks (Asai et al. 2007).
 MAX_SPIN_RADPS = 2.0 * math.pi * 10.0
 # A ball's bounce off the ground. Its speed along the ground: with no spin, a hollow sphere
@@ -763,6 +768,7 @@ class Tracker:
             missed = pair is not None and pair.ray_gap_m > max(0.03, 4.0 * pair.ray_sigma_m)
             if pair is not None:
                 self._rays_checked(missed)
+            missed |= pair is not None and self._below_any_ball(pair)
             if missed:
                 # The two cameras' rays miss each other: out of sync, or one blob is not the
                 # ball. Counted; the blob nearer the prediction is kept.
@@ -1278,7 +1284,8 @@ class Tracker:
                     for blob_b in per_camera[b]:
                         blobs = {a: blob_a, b: blob_b}
                         point = triangulate_blobs(self.cameras, blobs, t, None, spread)
-                        if point is None or not self._plausible(point):
+                        if point is None or not self._plausible(point) or \
+                                self._below_any_ball(point):
                             continue
                         if not self._size_ok(blobs, point):
                             found = self._measured_as_ball(frames, blobs, point, t)
@@ -1371,6 +1378,14 @@ class Tracker:
         elif not self._size_ok(out, point):
             return None
         return out, point
+
+    def _below_any_ball(self, point: Point3) -> bool:
+        # Rays that meet lower than a ball's centre can read (LOWEST_CENTRE_RADII of its
+        # radius, by 3 standard errors) meet on the ground: the ball in one camera with a
+        # shadow or a mark on the grass in another (or two such marks), never the ball.
+        sz = math.sqrt(max(float(point.covariance[2, 2]), 0.0))
+        return float(point.position_m[2]) + 3.0 * sz < LOWEST_CENTRE_RADII * \
+            self.goal.ball_radius_m
 
     def _parts_ok(self, blobs, point) -> bool:
         # Each blob a part of the ball the point puts there: no larger than the ball, no
