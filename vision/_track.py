@@ -233,19 +233,19 @@ class Kinematics:
 
 def kinematic_fit(points: list[Point3], radius_m: float, t_ref: float | None = None,
                   on_ground: bool | None = None, speed_sigma_mps: float | None = None,
-                  velocity_prior=None) -> Kinematics:
+                  velocity_prior=None, ground_slack_m: float = 0.0) -> Kinematics:
     """Fit ``p0 + v tau + a tau^2 / 2`` to points (GLS with their covariances), with the
     acceleration's prior: gravity in the air, none for a ball on the ground (``on_ground``;
-    None: as :func:`on_the_ground` finds the points), and where given a prior of the
-    velocity at ``t_ref``: zero mean and ``speed_sigma_mps`` standard deviation per axis
-    (the most a ball can move at, where its points leave the velocity along some direction
-    free), or ``velocity_prior``, ``(mean_mps, sigma_mps)`` per axis."""
+    None: as :func:`on_the_ground` finds the points, with ``ground_slack_m``), and where
+    given a prior of the velocity at ``t_ref``: zero mean and ``speed_sigma_mps`` standard
+    deviation per axis (the most a ball can move at, where its points leave the velocity
+    along some direction free), or ``velocity_prior``, ``(mean_mps, sigma_mps)`` per axis."""
     t_ref = points[-1].t_s if t_ref is None else t_ref
     pos = np.array([p.position_m for p in points])
     cov = np.array([p.covariance for p in points])
     tau = np.array([p.t_s for p in points]) - t_ref
     if on_ground is None:
-        on_ground = on_the_ground(pos, cov, radius_m)
+        on_ground = on_the_ground(pos, cov, radius_m, ground_slack_m)
     prior = np.array([0.0, 0.0, 0.0 if on_ground else -GRAVITY_MPS2])
     sig_a = np.array([ACCEL_PRIOR_MPS2, ACCEL_PRIOR_MPS2, 0.3 if on_ground else ACCEL_PRIOR_MPS2])
     w = np.array([p.information for p in points])  # (n, 3, 3)
@@ -1401,6 +1401,18 @@ class Tracker:
         return all(PARTS_MIN_RATIO < q < 1.6 for q in ratios) and \
             z > self.goal.ball_radius_m * min(ratios) and y < 0.0
 
+    def _part_slack_m(self, observations: list[Observation]) -> float:
+        """How far a roll seen as parts of the ball may read above the ground, m: the
+        ball's radius times the median over the observations of how far their smallest blob
+        falls short of ``PART_SLACK_RATIO`` of the ball. (Its shaded lower side lost to
+        compression in every camera, a roll reads up to the part missed high, neither on the
+        ground nor flying without it: crf34 stopped-700, 2-3 cm high, blobs 0.6-0.8 of the
+        ball; benchmarks/README.md, "Parts of the ball in both cameras".)"""
+        short = [max(max(0.0, PART_SLACK_RATIO - b.radius_px / self._expected_radius(
+            self.cameras[k], o.point.position_m)) for k, b in o.blobs.items())
+            for o in observations]
+        return self.goal.ball_radius_m * _median(np.array(short))
+
     def _is_ball(self, track: Track) -> bool:
         """Whether a candidate moves like a kicked ball (see the module docstring): its motion
         since the last jump no ball could have made (``Track.since``)."""
@@ -1412,19 +1424,8 @@ class Tracker:
         p = np.array([q.position_m for q in pts])
         if np.linalg.norm(p[-1] - p[0]) < 0.15:
             return False  # not moving: a ghost, a second ball at rest
-        # A roll seen as parts of the ball (its shaded lower side lost to compression, in
-        # every camera) reads up to the part missed above the ground: without that slack it
-        # is neither on the ground nor flying (crf34 stopped-700: 2-3 cm high, blobs 0.6-0.8
-        # of the ball; benchmarks/README.md, "Parts of the ball in both cameras").
-        slack = self.goal.ball_radius_m * _median(np.array(
-            [max(max(0.0, PART_SLACK_RATIO - b.radius_px / self._expected_radius(
-                self.cameras[k], o.point.position_m)) for k, b in o.blobs.items())
-             for o in obs[-20:]]))
-        recent = np.array([q.position_m for q in pts[-20:]])
-        covs = np.array([q.covariance for q in pts[-20:]])
         kin = kinematic_fit(pts[-20:], self.goal.ball_radius_m,
-                            on_ground=on_the_ground(recent, covs, self.goal.ball_radius_m,
-                                                    slack))
+                            ground_slack_m=self._part_slack_m(obs[-20:]))
         speed = float(np.linalg.norm(kin.velocity_mps))
         speed_sigma = math.sqrt(max(np.trace(kin.covariance[3:6, 3:6]), 0.0))
         if speed > MAX_SPEED_MPS:
